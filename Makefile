@@ -1,0 +1,36 @@
+# robovac: `make demo` runs a whole mission in the default world; `make test` runs the
+# suite. Both create the venv on first use; nothing else needs installing by hand.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+PACKAGES := src/robovac_sim src/robovac_localization src/robovac_mapping src/robovac_planning src/robovac_bringup
+OUT    ?= out/demo
+SEED   ?= 0
+WORLD  ?= src/robovac_bringup/robovac_bringup/worlds/living_room.yaml
+# Tests get their own ROS domain unless one is given, so parallel runs never cross.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+
+.PHONY: venv demo test test-fast colcon clean
+
+$(VENV)/.installed: requirements.txt requirements-ros.txt requirements-dev.txt $(foreach p,$(PACKAGES),$(p)/setup.py)
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements.txt -r requirements-ros.txt -r requirements-dev.txt
+	$(PY) -m pip install --quiet --no-deps $(foreach p,$(PACKAGES),-e $(p))
+	touch $@
+
+venv: $(VENV)/.installed
+
+demo: venv
+	rm -rf $(OUT)
+	$(VENV)/bin/robovac-bringup --world $(WORLD) --seed $(SEED) --out $(OUT) --clock lockstep
+	@echo "results in $(OUT): metrics.json, ground_truth.csv, bag/, logs/"
+
+test: venv
+	$(PY) -m pytest tests
+
+test-fast: venv
+	$(PY) -m pytest tests -m "not system"
+
+clean:
+	rm -rf $(VENV) out build install log

@@ -1,0 +1,202 @@
+"""robovac-bringup: start the whole node graph for one run, supervise it, score it.
+
+    robovac-bringup --world FILE --seed N --out DIR --clock lockstep|realtime [--single-process]
+
+Parameters come from one YAML in Nav2's ``node: ros__parameters:`` layout (the
+package's config/robovac.yaml, or --params); the run's own values (world, seed, clock,
+output folder) are laid over it and the merged file is written to DIR/params.yaml,
+which every node is started with. Process per node by default; --single-process runs
+every node in this process on one executor.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import os
+import sys
+import time
+from importlib import resources
+from pathlib import Path
+
+import yaml
+
+
+# name -> (module, restartable). Order is start order: the world first.
+NODES = {
+    'world': ('robovac_sim.nodes.world_node', False),
+    'sonar_driver': ('robovac_sim.nodes.sonar_driver', True),
+    'imu_driver': ('robovac_sim.nodes.imu_driver', True),
+    'wheel_encoder_driver': ('robovac_sim.nodes.wheel_encoder_driver', True),
+    'cliff_driver': ('robovac_sim.nodes.cliff_driver', True),
+    'evaluator': ('robovac_sim.nodes.evaluator', True),
+    'scripted_driver': ('robovac_sim.nodes.scripted_driver', True),
+    'bag_recorder': ('robovac_bringup.bag_recorder', True),
+}
+DRIVERS = ('sonar_driver', 'imu_driver', 'wheel_encoder_driver', 'cliff_driver')
+FINAL_STATES = ('DONE', 'ERROR')
+
+
+class BringupError(RuntimeError):
+    """A bad argument or parameter file: said in one line, nothing started."""
+
+
+def default_params_file() -> Path:
+    return Path(str(resources.files('robovac_bringup') / 'config' / 'robovac.yaml'))
+
+
+def default_world_file() -> Path:
+    return Path(str(resources.files('robovac_bringup') / 'worlds' / 'living_room.yaml'))
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog='robovac-bringup', description=__doc__.split('\n')[0])
+    ap.add_argument('--world', type=Path, default=None, help='world file (default: living_room)')
+    ap.add_argument('--seed', type=int, default=0)
+    ap.add_argument('--out', type=Path, default=Path('out/run'), help='run folder')
+    ap.add_argument('--clock', choices=('lockstep', 'realtime'), default='lockstep')
+    ap.add_argument('--single-process', action='store_true',
+                    help='all nodes in this process on one executor')
+    ap.add_argument('--params', type=Path, default=None, help='parameter YAML to use')
+    ap.add_argument('--nodes', default=None,
+                    help=f'comma-separated subset of {",".join(NODES)}')
+    ap.add_argument('--without', default='', help='comma-separated nodes to leave out')
+    ap.add_argument('--max-sim-time', type=float, default=None,
+                    help='end the run after this much sim time (s)')
+    ap.add_argument('--timeout', type=float, default=None, help='end after this wall time (s)')
+    ap.add_argument('--program', default=None,
+                    help="scripted driver program, lines separated by ';'")
+    ap.add_argument('--battery', type=float, default=None, help='initial state of charge 0..1')
+    ap.add_argument('--no-record', action='store_true', help='do not record a bag')
+    ap.add_argument('--gui', action='store_true', help='open the pybullet GUI')
+    ap.add_argument('--quiet', action='store_true', help='no live status line')
+    args = ap.parse_args(argv)
+    if args.seed < 0:
+        ap.error('--seed must be >= 0')
+    return args
+
+
+def select_nodes(args) -> list[str]:
+    names = list(NODES) if args.nodes is None else [n.strip() for n in args.nodes.split(',')
+                                                    if n.strip()]
+    without = {n.strip() for n in args.without.split(',') if n.strip()}
+    if args.no_record:
+        without.add('bag_recorder')
+    unknown = sorted((set(names) | without) - set(NODES))
+    if unknown:
+        raise BringupError(f'unknown node(s) {unknown}; known: {", ".join(NODES)}')
+    return [n for n in NODES if n in names and n not in without]
+
+
+def load_params(path: Path) -> dict:
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise BringupError(f'{path}: cannot read parameters: {err}') from None
+    if not isinstance(data, dict):
+        raise BringupError(f'{path}: expected `node: ros__parameters: ...` mappings')
+    for node, body in data.items():
+        if not isinstance(body, dict) or set(body) != {'ros__parameters'} or \
+                not isinstance(body['ros__parameters'], dict):
+            raise BringupError(f'{path}: {node}: expected exactly one key ros__parameters '
+                               'holding a mapping')
+    return data
+
+
+def run_params(args, nodes: list[str]) -> dict:
+    """The parameter file's values with this run's own laid over them."""
+    params = copy.deepcopy(load_params(args.params or default_params_file()))
+    world = str((args.world or default_world_file()).resolve())
+
+    def node(name):
+        return params.setdefault(name, {'ros__parameters': {}})['ros__parameters']
+
+    drivers = [d for d in DRIVERS if d in nodes]
+    for name in nodes:
+        p = node(name)
+        p['use_sim_time'] = name != 'world'
+        if name in DRIVERS or name in ('world', 'evaluator'):
+            p['seed'] = args.seed
+    w = node('world')
+    w.update(world_file=world, clock_mode=args.clock, lockstep_participants=drivers or [''],
+             wait_for_controller='scripted_driver' in nodes or w.get('wait_for_controller', True),
+             gui=bool(args.gui))
+    if 'scripted_driver' not in nodes:
+        w['wait_for_controller'] = False
+    if args.battery is not None:
+        w['initial_battery_soc'] = float(args.battery)
+    if args.max_sim_time:
+        w['max_sim_time_s'] = float(args.max_sim_time)
+    for d in drivers:
+        node(d)['world_file'] = world          # each driver process builds a replica
+    node('evaluator').update(world_file=world, output_dir=str(args.out.resolve()))
+    if args.program is not None:
+        node('scripted_driver')['program'] = [s.strip() for s in args.program.split(';')
+                                              if s.strip()]
+    node('bag_recorder')['output'] = str((args.out / 'bag').resolve())
+    return {n: params[n] for n in nodes if n in params}
+
+
+def child_env() -> dict:
+    env = dict(os.environ)     # keeps the ROS wheels' LD_LIBRARY_PATH and bootstrap flag
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')   # no /dev/shm segments to leak
+    env.setdefault('PYTHONUNBUFFERED', '1')
+    return env
+
+
+class StatusLine:
+    """One live line: sim time, real-time factor, state, battery."""
+
+    def __init__(self, quiet: bool):
+        self.quiet = quiet or not sys.stderr.isatty()
+        self.last = 0.0
+
+    def show(self, monitor, force=False) -> None:
+        now = time.monotonic()
+        if self.quiet and not force:
+            return
+        if not force and now - self.last < 0.5:
+            return
+        self.last = now
+        battery = '--' if monitor.battery is None else f'{monitor.battery * 100:.0f}%'
+        line = (f't={monitor.sim_time:7.1f} s  rtf={monitor.rtf():5.1f}  '
+                f'state={monitor.state or "-":<18} battery={battery}')
+        end = '\n' if force else '\r'
+        sys.stderr.write('\x1b[2K' + line + end if not self.quiet else line + '\n')
+        sys.stderr.flush()
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    try:
+        nodes = select_nodes(args)
+        if args.world is not None and not args.world.exists():
+            raise BringupError(f'{args.world}: no such world file')
+        args.out.mkdir(parents=True, exist_ok=True)
+        params = run_params(args, nodes)
+    except BringupError as err:
+        print(f'robovac-bringup: {err}', file=sys.stderr)
+        return 2
+    params_file = args.out / 'params.yaml'
+    params_file.write_text(yaml.safe_dump(params, sort_keys=False))
+    from .monitor import run_processes, run_single_process  # rclpy only from here on
+    runner = run_single_process if args.single_process else run_processes
+    code = runner(args, nodes, params_file, child_env())
+    _ensure_metrics(args)
+    return code
+
+
+def _ensure_metrics(args) -> None:
+    """The evaluator writes metrics.json when it stops; score here if it could not."""
+    if not (args.out / 'ground_truth.csv').exists():
+        return
+    metrics = args.out / 'metrics.json'
+    if metrics.exists() and metrics.stat().st_mtime >= (args.out / 'ground_truth.csv').stat().st_mtime:
+        return
+    from robovac_sim.run_record import evaluate_dir
+    from robovac_sim.world_spec import load_world
+    evaluate_dir(load_world(args.world or default_world_file()), args.out)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

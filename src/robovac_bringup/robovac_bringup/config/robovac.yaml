@@ -1,0 +1,56 @@
+# Every node's parameters, Nav2 layout. The bringup lays the run's own values (world,
+# seed, clock, output folder, shared-memory key) over these and writes the result to
+# <run folder>/params.yaml. `ros2 param describe <node> <name>` lists each one.
+world:
+  ros__parameters:
+    control_period_s: 0.05        # one lockstep tick: the controller's 20 Hz period
+    physics_rate_hz: 240.0
+    lockstep_timeout_s: 1.0       # wall s to wait for a tick's answers before going on
+    startup_timeout_s: 60.0
+    initial_battery_soc: 1.0
+    battery_rate_hz: 2.0
+    dirt_rate_hz: 10.0
+
+sonar_driver:
+  ros__parameters:
+    fire_period_s: 0.05           # the chain fires one sonar per 50 ms: each at 6.7 Hz
+    noise: true
+
+imu_driver:
+  ros__parameters:
+    rate_hz: 20.0
+    calibration_duration_s: 3.0   # seed: 3 s standstill ...
+    calibration_min_samples: 30   # ... and at least 30 samples
+    noise: true
+
+wheel_encoder_driver:
+  ros__parameters:
+    rate_hz: 20.0
+    noise: true
+
+cliff_driver:
+  ros__parameters:
+    rate_hz: 20.0
+    noise: true
+
+evaluator:
+  ros__parameters:
+    output_dir: out/run
+
+scripted_driver:
+  ros__parameters:
+    wait_for_calibration: true
+    # A test fixture until the mission exists: a tour of the default room.
+    program:
+      - "vacuum on"
+      - "goto 1.5 2.0"
+      - "goto 3.5 1.0"
+      - "goto 3.5 3.0"
+      - "goto 1.2 3.2"
+      - "goto 0.8 2.0"
+      - "vacuum off"
+
+bag_recorder:
+  ros__parameters:
+    topics: []                    # empty: every topic of the graph ...
+    exclude: ['^/sim/']           # ... but ground truth, which lives in ground_truth.csv

@@ -1,0 +1,86 @@
+"""Scripted test driver: a TEST FIXTURE, not part of the robot's stack.
+
+It stands in for the mission and controller until those exist: it waits for the IMU
+calibration (the first /imu/data), then plays a program of commands, answering every
+lockstep tick on /wheel_duty. ``goto`` steers on /sim/ground_truth, which only a
+simulator-side fixture may read; the robot's own stack never does.
+
+Program lines: ``wait S`` | ``duty L R S`` | ``goto X Y`` | ``turn YAW`` |
+``vacuum on|off`` | ``lawnmower X0 Y0 X1 Y1 SPACING``.
+"""
+from __future__ import annotations
+
+import math
+
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import Imu
+from std_msgs.msg import Bool, Float64MultiArray, String
+
+from ..ros_params import Param, declare_parameters
+from ..scripted_program import ProgramError, ScriptedProgram, parse_program
+from .lockstep_driver import run_driver
+
+PARAMS = [
+    Param('program', ['wait 1.0'], 'the commands to play, one per line', kind=list),
+    Param('wait_for_calibration', True, 'stand still until /imu/data is published'),
+]
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class ScriptedDriver(Node):
+    def __init__(self, **kwargs):
+        super().__init__('scripted_driver', **kwargs)
+        self.p = declare_parameters(self, PARAMS)
+        try:
+            self.program = ScriptedProgram(parse_program(self.p['program']))
+        except ProgramError as err:
+            raise SystemExit(f'scripted_driver: parameter program: {err}') from None
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.duty_pub = self.create_publisher(Float64MultiArray, '/wheel_duty', reliable)
+        self.vacuum_pub = self.create_publisher(Bool, '/vacuum', reliable)
+        self.state_pub = self.create_publisher(String, '/robovac/state', LATCHED)
+        self.create_subscription(ClockMsg, '/clock', self._on_clock, reliable)
+        self.create_subscription(Odometry, '/sim/ground_truth', self._on_truth, 10)
+        self.create_subscription(Imu, '/imu/data', self._on_imu, qos_profile_sensor_data)
+        self.calibrated = not self.p['wait_for_calibration']
+        self.pose = None
+        self.state = None
+        self._set_state('CALIBRATING')
+
+    def _set_state(self, state: str) -> None:
+        if state != self.state:
+            self.state = state
+            self.state_pub.publish(String(data=state))
+
+    def _on_imu(self, _msg) -> None:
+        self.calibrated = True
+
+    def _on_truth(self, msg: Odometry) -> None:
+        q = msg.pose.pose.orientation
+        yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+        self.pose = (msg.pose.pose.position.x, msg.pose.pose.position.y, yaw)
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        t = msg.clock.sec + msg.clock.nanosec * 1e-9
+        left = right = 0.0
+        if self.calibrated and self.pose is not None:
+            cmd = self.program.command(t, self.pose)
+            left, right = cmd.duty
+            self.vacuum_pub.publish(Bool(data=cmd.vacuum))
+            self._set_state('DONE' if cmd.done else 'CLEANING')
+        self.duty_pub.publish(Float64MultiArray(data=[float(left), float(right)]))
+
+
+NODE_CLASS = ScriptedDriver
+
+
+def main(args=None):
+    run_driver(ScriptedDriver, args)
+
+
+if __name__ == '__main__':
+    main()
