@@ -374,10 +374,14 @@ def test_cli_writes_metrics_json(tmp_path):
     run_dir.mkdir()
     gt = run_arrays()
     write_ground_truth_csv(run_dir / "ground_truth.csv", gt["t"], gt["x"], gt["y"], gt["yaw"], gt["vacuum"])
+    # The estimate lives in the odom frame, whose origin is the first ground-truth pose.
+    x0, y0 = gt["x"][0], gt["y"][0]
+    assert gt["yaw"][0] == 0.0
     (run_dir / "estimate.csv").write_text(
-        "t,x,y,yaw\n" + "".join(f"{t},{x + 0.1},{y},0\n" for t, x, y in zip(gt["t"], gt["x"], gt["y"]))
-    )
-    (run_dir / "events.json").write_text(json.dumps({"collisions": 0, "seed": 3}))
+        "t,x,y,yaw\n" + "".join(f"{t},{x - x0 + 0.1},{y - y0},0\n"
+                                for t, x, y in zip(gt["t"], gt["x"], gt["y"])))
+    (run_dir / "events.jsonl").write_text("")
+    (run_dir / "run.json").write_text(json.dumps({"seed": 3}))
     assert main(["--world", str(world_path), "--run-dir", str(run_dir)]) == 0
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert set(METRIC_KEYS) <= set(metrics)

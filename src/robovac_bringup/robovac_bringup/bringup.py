@@ -91,7 +91,10 @@ def load_params(path: Path) -> dict:
     try:
         data = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as err:
-        raise BringupError(f'{path}: cannot read parameters: {err}') from None
+        mark = getattr(err, 'problem_mark', None)      # one line, not PyYAML's excerpt
+        why = (f'line {mark.line + 1}, column {mark.column + 1}: {err.problem}' if mark
+               else ' '.join(str(err).split()))
+        raise BringupError(f'{path}: cannot read parameters: {why}') from None
     if not isinstance(data, dict):
         raise BringupError(f'{path}: expected `node: ros__parameters: ...` mappings')
     for node, body in data.items():

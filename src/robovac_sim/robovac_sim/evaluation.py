@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import sys
 from dataclasses import dataclass
@@ -582,28 +581,19 @@ def write_ground_truth_csv(path, t, x, y, yaw, vacuum, extra_columns: Optional[M
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """CLI: recompute metrics.json of a run directory from its files and the world."""
-    parser = argparse.ArgumentParser(prog="python -m robovac_sim.evaluation", description=main.__doc__)
+    """CLI: recompute metrics.json of a run folder (as the evaluator node records it)."""
+    from .run_record import evaluate_dir   # the run folder's layout lives there
+    parser = argparse.ArgumentParser(prog="robovac-evaluate", description=main.__doc__)
     parser.add_argument("--world", required=True, help="world file (YAML, version 1)")
-    parser.add_argument("--run-dir", required=True, type=Path, help="holds ground_truth.csv, estimate.csv, events.json")
+    parser.add_argument("--run-dir", required=True, type=Path,
+                        help="holds ground_truth.csv and optionally estimate.csv, events.jsonl, run.json")
     parser.add_argument("--resolution", type=float, default=MAX_RESOLUTION_M, help="raster cell size, m")
     args = parser.parse_args(argv)
     try:
-        spec = load_world(args.world)
-        gt = read_ground_truth_csv(args.run_dir / "ground_truth.csv")
-        estimate_path = args.run_dir / "estimate.csv"
-        est = read_trajectory_csv(estimate_path, ESTIMATE_COLUMNS) if estimate_path.exists() else None
-        events_path = args.run_dir / "events.json"
-        events = json.loads(events_path.read_text(encoding="utf-8")) if events_path.exists() else {}
-        if not isinstance(events, dict):
-            raise EvaluationError(f"{events_path}: expected a JSON object")
-        metrics = evaluate_run(
-            spec, gt, est, events, resolution=args.resolution, odom_origin=events.get("odom_origin_pose")
-        )
-    except (WorldError, EvaluationError, json.JSONDecodeError) as error:
-        sys.stderr.write(f"evaluation failed: {error}\n")
+        evaluate_dir(load_world(args.world), args.run_dir, resolution=args.resolution)
+    except (WorldError, EvaluationError, OSError, ValueError) as error:
+        sys.stderr.write(f"robovac-evaluate: {error}\n")
         return 2
-    (args.run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     return 0
 
 

@@ -80,7 +80,13 @@ def _read_csv(path: Path, columns: tuple) -> dict | None:
         return None
     with open(path, newline='') as f:
         rows = list(csv.DictReader(f))
-    return {c: np.array([float(r[c]) for r in rows]) for c in columns}
+    missing = [c for c in columns if rows and c not in rows[0]]
+    if missing:
+        raise ValueError(f'{path}: missing columns {missing}')
+    try:
+        return {c: np.array([float(r[c]) for r in rows]) for c in columns}
+    except ValueError as err:
+        raise ValueError(f'{path}: {err}') from None
 
 
 def robot_geometry() -> evaluation.RobotGeometry:
@@ -90,7 +96,7 @@ def robot_geometry() -> evaluation.RobotGeometry:
         height_m=ROBOT.height_m)
 
 
-def evaluate_dir(spec: WorldSpec, out: Path) -> dict:
+def evaluate_dir(spec: WorldSpec, out: Path, resolution: float = 0.02) -> dict:
     """Score the run recorded in ``out`` and write ``out/metrics.json``.
 
     The stack's odom frame starts where the robot started, so the first ground-truth
@@ -123,6 +129,6 @@ def evaluate_dir(spec: WorldSpec, out: Path) -> dict:
         gt = {c: np.zeros(0) for c in ('t', 'x', 'y', 'yaw', 'vacuum')}
     origin = (gt['x'][0], gt['y'][0], gt['yaw'][0]) if len(gt['t']) else None
     metrics = evaluation.evaluate_run(spec, gt, est, reported, geometry=robot_geometry(),
-                                      odom_origin=origin)
+                                      resolution=resolution, odom_origin=origin)
     (out / 'metrics.json').write_text(json.dumps(metrics, indent=2, sort_keys=True))
     return metrics
