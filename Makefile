@@ -23,7 +23,7 @@ venv: $(VENV)/.installed
 
 demo: venv
 	rm -rf $(OUT)
-	$(VENV)/bin/robovac-bringup --world $(WORLD) --seed $(SEED) --out $(OUT) --clock lockstep
+	$(VENV)/bin/robovac-bringup --world $(WORLD) --seed $(SEED) --out $(OUT) --clock lockstep --max-sim-time 900
 	@echo "results in $(OUT): metrics.json, ground_truth.csv, bag/, logs/"
 
 test: venv

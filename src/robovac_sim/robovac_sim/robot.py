@@ -36,9 +36,13 @@ def create_robot(client: int, pose, dims: RobotDimensions = ROBOT) -> RobotHandl
     axle = dims.wheel_radius_m
     chassis_z = dims.chassis_bottom_m + chassis_h / 2.0 - axle
     caster_z = dims.caster_radius_m - axle
+    # Three-point stance: the rear caster rides a few mm above the floor and only takes
+    # load when the body pitches back. Four rigid contacts would lift a drive wheel off
+    # the floor on any unevenness (a rug edge), as a four-legged table rocks.
+    rear_gap = dims.rear_caster_gap_m
     shapes = pb.createCollisionShapeArray(
         shapeTypes=[pb.GEOM_CYLINDER, pb.GEOM_SPHERE, pb.GEOM_SPHERE],
-        radii=[dims.radius_m, dims.caster_radius_m, dims.caster_radius_m],
+        radii=[dims.radius_m, dims.caster_radius_m, dims.caster_radius_m - rear_gap],
         lengths=[chassis_h, 0, 0],
         collisionFramePositions=[[0, 0, chassis_z], [dims.caster_offset_m, 0, caster_z],
                                  [-dims.caster_offset_m, 0, caster_z]],

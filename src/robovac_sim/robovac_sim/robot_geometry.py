@@ -32,6 +32,7 @@ class RobotDimensions:
     wheel_width_m: float = 0.02
     caster_radius_m: float = 0.025     # front and rear ball casters, climb 2 cm bumps
     caster_offset_m: float = 0.115     # casters at x = +-this
+    rear_caster_gap_m: float = 0.006   # rear caster clears the floor: a three-point stance
     brush_width_m: float = 0.24        # main brush across the body, through the centre
     brush_depth_m: float = 0.04        # along x
     max_speed_m_s: float = 0.35        # wheel free speed at full duty

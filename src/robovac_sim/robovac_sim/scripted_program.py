@@ -10,6 +10,9 @@ import math
 from dataclasses import dataclass
 
 
+GOTO_TIMEOUT_S = 60.0
+
+
 class ProgramError(ValueError):
     """A program line that cannot be understood."""
 
@@ -111,15 +114,15 @@ class ScriptedProgram:
         x, y = step.args
         dx, dy = x - pose[0], y - pose[1]
         dist = math.hypot(dx, dy)
-        if dist < self.tolerance:
+        if dist < self.tolerance or elapsed > GOTO_TIMEOUT_S:   # a fixture never hangs
             return (0.0, 0.0), True
         err = _wrap(math.atan2(dy, dx) - pose[2])
         if abs(err) > 0.6:                   # turn on the spot first
             w = math.copysign(0.35, err)
             return (-w, w), False
         v = min(self.max_duty, 0.15 + 1.5 * dist) * math.cos(err)
-        w = 1.5 * err
-        return (v - w, v + w), False
+        w = 0.8 * err
+        return (max(-1.0, min(1.0, v - w)), max(-1.0, min(1.0, v + w))), False
 
 
 def _wrap(a: float) -> float:
