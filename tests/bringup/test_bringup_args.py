@@ -198,7 +198,8 @@ def test_run_params_lays_run_values_over_yaml(tmp_path, world_file, monkeypatch)
     assert w['seed'] == 7
     assert w['clock_mode'] == 'realtime'
     assert w['use_sim_time'] is False
-    assert w['lockstep_participants'] == list(DRIVERS)
+    # The drivers and the evaluator acknowledge every tick.
+    assert w['lockstep_participants'] == list(DRIVERS) + ['evaluator']
     assert w['wait_for_controller'] is True
     assert w['gui'] is False
     # The YAML's own values survive.
@@ -255,7 +256,7 @@ def test_run_params_subset_of_drivers(tmp_path):
     params = run_params(args, nodes)
     assert set(params) == {'world', 'imu_driver', 'cliff_driver', 'evaluator'}
     w = params['world']['ros__parameters']
-    assert w['lockstep_participants'] == ['imu_driver', 'cliff_driver']
+    assert w['lockstep_participants'] == ['imu_driver', 'cliff_driver', 'evaluator']
     # No scripted driver: the world must not wait for a controller that never comes.
     assert w['wait_for_controller'] is False
     assert 'world_file' in params['imu_driver']['ros__parameters']
@@ -267,7 +268,8 @@ def test_run_params_without_scripted_driver(tmp_path):
     params = run_params(args, select_nodes(args))
     assert 'scripted_driver' not in params
     assert params['world']['ros__parameters']['wait_for_controller'] is False
-    assert params['world']['ros__parameters']['lockstep_participants'] == list(DRIVERS)
+    assert params['world']['ros__parameters']['lockstep_participants'] == \
+        list(DRIVERS) + ['evaluator']
 
 
 def test_run_params_wait_for_controller_overridden_even_if_yaml_says_true(tmp_path):

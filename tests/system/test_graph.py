@@ -255,3 +255,35 @@ def test_single_process_runs_repeat_exactly(tmp_path):
     n = min(len(a), len(b))
     assert n > 200
     assert a[:n] == b[:n]
+
+
+def test_realtime_clock_and_imu_recalibration_while_standing_still(tmp_path):
+    import time
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_srvs.srv import Trigger
+    run = BringupRun(tmp_path / 'run', '--clock', 'realtime', '--no-record',
+                     '--program', 'wait 600').start()
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(run.env['ROS_DOMAIN_ID']))
+    node = rclpy.create_node('calibration_client', context=ctx)
+    try:
+        gt = run.out / 'ground_truth.csv'
+        wait_for(lambda: last_sim_time(gt) > 4.0, 120, 'the start-up calibration', run.proc)
+        wall0, sim0 = time.monotonic(), last_sim_time(gt)
+        client = node.create_client(Trigger, '/imu/calibrate')
+        assert client.wait_for_service(timeout_sec=20)
+        future = client.call_async(Trigger.Request())
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        executor.spin_until_future_complete(future, timeout_sec=20)
+        assert future.result() is not None and future.result().success, future.result()
+        wait_for(lambda: run.node_log('imu_driver').count('IMU calibrated') >= 2, 30,
+                 'the second calibration', run.proc)
+        rtf = (last_sim_time(gt) - sim0) / (time.monotonic() - wall0)
+        assert 0.6 < rtf < 1.2, f'realtime clock ran at {rtf:.2f}x'
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+        run.stop()

@@ -114,13 +114,14 @@ def run_params(args, nodes: list[str]) -> dict:
         return params.setdefault(name, {'ros__parameters': {}})['ros__parameters']
 
     drivers = [d for d in DRIVERS if d in nodes]
+    participants = drivers + (['evaluator'] if 'evaluator' in nodes else [])
     for name in nodes:
         p = node(name)
         p['use_sim_time'] = name != 'world'
         if name in DRIVERS or name in ('world', 'evaluator'):
             p['seed'] = args.seed
     w = node('world')
-    w.update(world_file=world, clock_mode=args.clock, lockstep_participants=drivers or [''],
+    w.update(world_file=world, clock_mode=args.clock, lockstep_participants=participants or [''],
              wait_for_controller='scripted_driver' in nodes or w.get('wait_for_controller', True),
              gui=bool(args.gui))
     if 'scripted_driver' not in nodes:

@@ -12,6 +12,7 @@ import math
 import time
 from pathlib import Path
 
+from diagnostic_msgs.msg import KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -29,6 +30,10 @@ PARAMS = [
     Param('output_dir', 'out/run', 'folder for ground_truth.csv, metrics.json, ...',
           lambda v: bool(v), 'a path is required'),
 ]
+RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+# Events are rare and must not be missed by a late joiner: latched, with history.
+EVENTS_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -53,9 +58,12 @@ class Evaluator(Node):
         self.battery_min = None
         self.stats = {}
         self.wall_start = time.monotonic()
-        self.create_subscription(Odometry, '/sim/ground_truth', self._on_truth, 50)
+        # A lockstep participant: the world waits for each tick to be recorded, so
+        # ground_truth.csv has every tick even when this node starts late.
+        self.ack_pub = self.create_publisher(KeyValue, '/sim/lockstep_ack', QoSProfile(depth=50))
+        self.create_subscription(Odometry, '/sim/ground_truth', self._on_truth, RELIABLE)
         self.create_subscription(Odometry, '/odometry/filtered', self._on_estimate, 50)
-        self.create_subscription(String, '/sim/events', self._on_event, QoSProfile(depth=100))
+        self.create_subscription(String, '/sim/events', self._on_event, EVENTS_QOS)
         self.create_subscription(String, '/sim/stats', self._on_stats, 10)
         self.create_subscription(Bool, '/vacuum', self._on_vacuum, 10)
         self.create_subscription(String, '/robovac/state', self._on_state, LATCHED)
@@ -66,6 +74,8 @@ class Evaluator(Node):
         t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         self.recorder.ground_truth(t, p.position.x, p.position.y, _yaw(p.orientation),
                                    self.vacuum, self.state or '')
+        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self.ack_pub.publish(KeyValue(key=self.get_name(), value=str(ns)))
 
     def _on_estimate(self, msg: Odometry) -> None:
         p = msg.pose.pose

@@ -6,12 +6,14 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
+
 from sensor_msgs.msg import Range
 from rclpy.qos import qos_profile_sensor_data
 
 from ..robot_geometry import ROBOT
 from ..ros_params import Param, positive
-from ..sensors.sonar import SonarConfig, SonarModel
+from ..sensors.sonar import SonarChain, SonarConfig, SonarModel
 from .conversions import range_msg
 from .lockstep_driver import LockstepDriver, run_driver
 
@@ -30,16 +32,15 @@ class SonarDriver(LockstepDriver):
         self.directions = self.model.ray_directions()
         self.pubs = {name: self.create_publisher(Range, f'/sonar/{name}', qos_profile_sensor_data)
                      for name in SONARS}
-        self.next_sonar = 0
+        self.chain = SonarChain(SONARS, self.p['fire_period_s'])
 
     def on_tick(self, t: float) -> None:
-        if not self.due(t, 1.0 / self.p['fire_period_s']):
+        name = self.chain.fire(t)
+        if name is None:
             return
-        name = SONARS[self.next_sonar]
-        self.next_sonar = (self.next_sonar + 1) % len(SONARS)
         origin, rot = self.view.mount_pose(ROBOT.sonar_mounts[name])
         dirs = self.directions @ rot.T
-        origins = dirs * 0.0 + origin
+        origins = np.broadcast_to(origin, dirs.shape)
         dist, cos_inc, _ = self.view.cast(origins, dirs, self.config.max_range)
         reading = self.model.measure(dist, cos_inc)
         self.pubs[name].publish(range_msg(t, f'sonar_{name}', Range.ULTRASOUND,

@@ -29,6 +29,7 @@ from ..ros_params import Param, declare_parameters, non_negative, one_of, positi
 from ..simulator import SimConfig, Simulator
 from ..world_spec import WorldError, load_world
 from ..world_view import quiet_stdout
+from .evaluator import EVENTS_QOS
 from .lockstep_driver import run_driver
 from .conversions import battery_msg, ground_truth_msg, time_msg, wheel_angles_msg
 
@@ -74,7 +75,7 @@ class WorldNode(Node):
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10)
         self.gt_pub = self.create_publisher(Odometry, '/sim/ground_truth', reliable)
         self.wheels_pub = self.create_publisher(JointState, '/sim/wheel_angles', reliable)
-        self.event_pub = self.create_publisher(String, '/sim/events', QoSProfile(depth=100))
+        self.event_pub = self.create_publisher(String, '/sim/events', EVENTS_QOS)
         self.stats_pub = self.create_publisher(String, '/sim/stats', 10)
         self.battery_pub = self.create_publisher(BatteryState, '/battery_state', 10)
         self.dirt_pub = self.create_publisher(Float32, '/dirt_detect', qos_profile_sensor_data)
@@ -83,7 +84,7 @@ class WorldNode(Node):
         self.create_subscription(KeyValue, '/sim/lockstep_ack', self._on_ack, QoSProfile(depth=50))
         self.duty = (0.0, 0.0)
         self.vacuum = False
-        self.participants = set(self.p['lockstep_participants'])
+        self.participants = {n for n in self.p['lockstep_participants'] if n}
         self.absent: set[str] = set()
         self.seen: set[str] = set()
         self.pending: set[str] = set()
