@@ -234,11 +234,12 @@ def test_ctrl_c_leaves_nothing_running(tmp_path):
     assert METRIC_KEYS <= set(run.metrics())
 
 
-def test_single_process_runs_repeat_exactly(tmp_path):
+@pytest.mark.parametrize('mode', [['--single-process'], []], ids=['single', 'per-node'])
+def test_runs_with_one_seed_repeat_exactly(tmp_path, mode):
     outs = []
 
     def one(i):
-        run = BringupRun(tmp_path / f'run{i}', '--single-process', '--seed', '7',
+        run = BringupRun(tmp_path / f'run{i}', *mode, '--seed', '7',
                          '--no-record', '--max-sim-time', '12').start()
         try:
             assert run.wait(240) == 0, run.bringup_log()[-2000:]
@@ -251,7 +252,9 @@ def test_single_process_runs_repeat_exactly(tmp_path):
         th.start()
     for th in threads:
         th.join()
-    a, b = (open(o / 'ground_truth.csv').read().splitlines() for o in outs)
+    # Poses and vacuum of every tick; the state column records when a latched message
+    # arrived, which is not part of the physics.
+    a, b = ([line.rsplit(',', 1)[0] for line in open(o / 'ground_truth.csv')] for o in outs)
     n = min(len(a), len(b))
     assert n > 200
     assert a[:n] == b[:n]
@@ -278,6 +281,7 @@ def test_realtime_clock_and_imu_recalibration_while_standing_still(tmp_path):
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
         executor.spin_until_future_complete(future, timeout_sec=20)
+        executor.shutdown()
         assert future.result() is not None and future.result().success, future.result()
         wait_for(lambda: run.node_log('imu_driver').count('IMU calibrated') >= 2, 30,
                  'the second calibration', run.proc)

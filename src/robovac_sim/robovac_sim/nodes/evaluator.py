@@ -58,6 +58,7 @@ class Evaluator(Node):
         self.battery_min = None
         self.stats = {}
         self.wall_start = time.monotonic()
+        self.last_truth_t = -1.0
         # A lockstep participant: the world waits for each tick to be recorded, so
         # ground_truth.csv has every tick even when this node starts late.
         self.ack_pub = self.create_publisher(KeyValue, '/sim/lockstep_ack', QoSProfile(depth=50))
@@ -72,10 +73,13 @@ class Evaluator(Node):
     def _on_truth(self, msg: Odometry) -> None:
         p = msg.pose.pose
         t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        self.recorder.ground_truth(t, p.position.x, p.position.y, _yaw(p.orientation),
-                                   self.vacuum, self.state or '')
         ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self.ack_pub.publish(KeyValue(key=self.get_name(), value=str(ns)))
+        if t <= self.last_truth_t:      # tick 0 is repeated until every node is up
+            return
+        self.last_truth_t = t
+        self.recorder.ground_truth(t, p.position.x, p.position.y, _yaw(p.orientation),
+                                   self.vacuum, self.state or '')
 
     def _on_estimate(self, msg: Odometry) -> None:
         p = msg.pose.pose

@@ -15,7 +15,6 @@ import math
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, qos_profile_sensor_data
-from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool, Float64MultiArray, String
 
@@ -43,8 +42,9 @@ class ScriptedDriver(Node):
         self.duty_pub = self.create_publisher(Float64MultiArray, '/wheel_duty', reliable)
         self.vacuum_pub = self.create_publisher(Bool, '/vacuum', reliable)
         self.state_pub = self.create_publisher(String, '/robovac/state', LATCHED)
-        self.create_subscription(ClockMsg, '/clock', self._on_clock, reliable)
-        self.create_subscription(Odometry, '/sim/ground_truth', self._on_truth, 10)
+        # Answer each tick on its ground truth (published just before /clock), so the
+        # command always uses the pose of the same tick: runs repeat exactly.
+        self.create_subscription(Odometry, '/sim/ground_truth', self._on_truth, reliable)
         self.create_subscription(Imu, '/imu/data', self._on_imu, qos_profile_sensor_data)
         self.calibrated = not self.p['wait_for_calibration']
         self.pose = None
@@ -63,9 +63,7 @@ class ScriptedDriver(Node):
         q = msg.pose.pose.orientation
         yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
         self.pose = (msg.pose.pose.position.x, msg.pose.pose.position.y, yaw)
-
-    def _on_clock(self, msg: ClockMsg) -> None:
-        t = msg.clock.sec + msg.clock.nanosec * 1e-9
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         left = right = 0.0
         if self.calibrated and self.pose is not None:
             cmd = self.program.command(t, self.pose)
