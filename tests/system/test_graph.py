@@ -171,7 +171,7 @@ def test_driving_into_a_wall_is_a_collision_and_stops_the_robot(wall_run):
     hit = next(e for e in events if e['kind'] == 'collision')
     gt = np.genfromtxt(out / 'ground_truth.csv', delimiter=',', names=True, dtype=None,
                        encoding=None)
-    pushing = (gt['t'] > hit['t'] + 0.5) & (gt['t'] < 11.5)   # still commanding -0.4
+    pushing = (gt['t'] > hit['t'] + 0.5) & (gt['t'] < 14.5)   # still commanding -0.4 (to 15 s)
     assert pushing.sum() > 20
     travel = np.hypot(np.ptp(gt['x'][pushing]), np.ptp(gt['y'][pushing]))
     assert travel < 0.02, f'robot moved {travel:.3f} m while pushing the wall'
@@ -273,7 +273,9 @@ def test_realtime_clock_and_imu_recalibration_while_standing_still(tmp_path):
     node = rclpy.create_node('calibration_client', context=ctx)
     try:
         gt = run.out / 'ground_truth.csv'
-        wait_for(lambda: last_sim_time(gt) > 4.0, 120, 'the start-up calibration', run.proc)
+        wait_for(lambda: last_sim_time(gt) > 1.0, 120, 'the run to go', run.proc)
+        wait_for(lambda: 'IMU calibrated' in run.node_log('imu_driver'), 60,
+                 'the start-up calibration', run.proc)
         wall0, sim0 = time.monotonic(), last_sim_time(gt)
         client = node.create_client(Trigger, '/imu/calibrate')
         assert client.wait_for_service(timeout_sec=20)

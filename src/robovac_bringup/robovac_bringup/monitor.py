@@ -7,6 +7,7 @@ ground truth.
 from __future__ import annotations
 
 import importlib
+import inspect
 import signal
 import sys
 import time
@@ -132,10 +133,10 @@ def _single_process_nodes(names):
             world = WorldNode()
             view = WorldView(world.client, world.sim.robot)
             built.append(world)
-        elif hasattr(module, 'NODE_CLASS'):
+        else:
             cls = module.NODE_CLASS
-            built.append(cls(world_view=view) if 'world_view' in cls.__init__.__code__.co_varnames
-                         else cls())
+            shares_world = 'world_view' in inspect.signature(cls).parameters
+            built.append(cls(world_view=view) if shares_world else cls())
     return built
 
 

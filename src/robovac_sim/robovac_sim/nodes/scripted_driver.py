@@ -25,6 +25,8 @@ from .lockstep_driver import run_driver
 PARAMS = [
     Param('program', ['wait 1.0'], 'the commands to play, one per line', kind=list),
     Param('wait_for_calibration', True, 'stand still until /imu/data is published'),
+    Param('start_time_s', 3.5, 'and until this sim time: a tick boundary that does not '
+          'depend on when /imu/data arrives, so runs repeat exactly', lambda v: v >= 0, '>= 0'),
 ]
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -65,7 +67,7 @@ class ScriptedDriver(Node):
         self.pose = (msg.pose.pose.position.x, msg.pose.pose.position.y, yaw)
         t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         left = right = 0.0
-        if self.calibrated and self.pose is not None:
+        if self.calibrated and t + 1e-9 >= self.p['start_time_s']:
             cmd = self.program.command(t, self.pose)
             left, right = cmd.duty
             self.vacuum_pub.publish(Bool(data=cmd.vacuum))
