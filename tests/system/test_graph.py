@@ -265,31 +265,39 @@ def test_realtime_clock_and_imu_recalibration_while_standing_still(tmp_path):
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock as ClockMsg
     from std_srvs.srv import Trigger
     run = BringupRun(tmp_path / 'run', '--clock', 'realtime', '--no-record',
                      '--program', 'wait 600').start()
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=int(run.env['ROS_DOMAIN_ID']))
     node = rclpy.create_node('calibration_client', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
     try:
         gt = run.out / 'ground_truth.csv'
         wait_for(lambda: last_sim_time(gt) > 1.0, 120, 'the run to go', run.proc)
         wait_for(lambda: 'IMU calibrated' in run.node_log('imu_driver'), 60,
                  'the start-up calibration', run.proc)
-        wall0, sim0 = time.monotonic(), last_sim_time(gt)
         client = node.create_client(Trigger, '/imu/calibrate')
         assert client.wait_for_service(timeout_sec=20)
         future = client.call_async(Trigger.Request())
-        executor = SingleThreadedExecutor(context=ctx)
-        executor.add_node(node)
         executor.spin_until_future_complete(future, timeout_sec=20)
-        executor.shutdown()
         assert future.result() is not None and future.result().success, future.result()
         wait_for(lambda: run.node_log('imu_driver').count('IMU calibrated') >= 2, 30,
                  'the second calibration', run.proc)
-        rtf = (last_sim_time(gt) - sim0) / (time.monotonic() - wall0)
-        assert 0.6 < rtf < 1.2, f'realtime clock ran at {rtf:.2f}x'
+        # The clock itself, over 4 s of wall time (the CSV is flushed once a second).
+        ticks = []
+        node.create_subscription(ClockMsg, '/clock', lambda m: ticks.append(
+            (time.monotonic(), m.clock.sec + m.clock.nanosec * 1e-9)), 10)
+        end = time.monotonic() + 4.0
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.1)
+        (w0, s0), (w1, s1) = ticks[0], ticks[-1]
+        rtf = (s1 - s0) / (w1 - w0)
+        assert 0.6 < rtf < 1.1, f'realtime clock ran at {rtf:.2f}x'
     finally:
+        executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=ctx)
         run.stop()

@@ -15,7 +15,7 @@ import time
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from robovac_sim.nodes.qos import LATCHED
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import BatteryState
@@ -24,8 +24,6 @@ from std_msgs.msg import String
 from .bringup import FINAL_STATES, NODES, StatusLine
 from .supervisor import ChildSpec, Supervisor
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 LINGER_S = 1.0          # after DONE/ERROR, let the last messages reach the evaluator
 
 

@@ -11,6 +11,11 @@ from sensor_msgs.msg import BatteryState, Imu, JointState, MagneticField, Range
 UNKNOWN_COVARIANCE = -1.0
 
 
+def yaw_of(q) -> float:
+    """Yaw of a geometry_msgs/Quaternion (REP-103, z up)."""
+    return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+
+
 def time_msg(t: float) -> Time:
     ns = int(round(t * 1e9))
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)

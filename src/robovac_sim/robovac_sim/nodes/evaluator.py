@@ -15,14 +15,15 @@ from pathlib import Path
 from diagnostic_msgs.msg import KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import BatteryState
-from std_msgs.msg import Bool, String
+from std_msgs.msg import String
 
 from .. import run_record
 from ..ros_params import Param, declare_parameters
 from ..world_spec import WorldError, load_world
+from .conversions import yaw_of
 from .lockstep_driver import run_driver
+from .qos import ACK, EVENTS, LATCHED, RELIABLE
 
 PARAMS = [
     Param('world_file', '', 'world file the run uses', lambda v: bool(v), 'a path is required'),
@@ -30,16 +31,6 @@ PARAMS = [
     Param('output_dir', 'out/run', 'folder for ground_truth.csv, metrics.json, ...',
           lambda v: bool(v), 'a path is required'),
 ]
-RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-# Events are rare and must not be missed by a late joiner: latched, with history.
-EVENTS_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def _yaw(q) -> float:
-    return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
 
 
 class Evaluator(Node):
@@ -53,7 +44,6 @@ class Evaluator(Node):
         self.out = Path(self.p['output_dir'])
         self.out.mkdir(parents=True, exist_ok=True)
         self.recorder = run_record.RunRecorder(self.out)
-        self.vacuum = False
         self.state = None
         self.battery_min = None
         self.stats = {}
@@ -61,40 +51,33 @@ class Evaluator(Node):
         self.last_truth_t = -1.0
         # A lockstep participant: the world waits for each tick to be recorded, so
         # ground_truth.csv has every tick even when this node starts late.
-        self.ack_pub = self.create_publisher(KeyValue, '/sim/lockstep_ack', QoSProfile(depth=50))
-        self.create_subscription(Odometry, '/sim/ground_truth', self._on_truth, RELIABLE)
+        self.ack_pub = self.create_publisher(KeyValue, '/sim/lockstep_ack', ACK)
         self.create_subscription(Odometry, '/odometry/filtered', self._on_estimate, 50)
-        self.create_subscription(String, '/sim/events', self._on_event, EVENTS_QOS)
-        self.create_subscription(String, '/sim/stats', self._on_stats, 10)
-        self.create_subscription(Bool, '/vacuum', self._on_vacuum, 10)
+        self.create_subscription(String, '/sim/events', self._on_event, EVENTS)
+        self.create_subscription(String, '/sim/stats', self._on_tick, RELIABLE)
         self.create_subscription(String, '/robovac/state', self._on_state, LATCHED)
         self.create_subscription(BatteryState, '/battery_state', self._on_battery, 10)
 
-    def _on_truth(self, msg: Odometry) -> None:
-        p = msg.pose.pose
-        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        self.ack_pub.publish(KeyValue(key=self.get_name(), value=str(ns)))
+    def _on_tick(self, msg: String) -> None:
+        """The world's record of a tick (/sim/stats): pose, applied vacuum, counters."""
+        stats = json.loads(msg.data)
+        t = stats['t']
+        self.ack_pub.publish(KeyValue(key=self.get_name(), value=str(int(round(t * 1e9)))))
+        self.stats = stats
         if t <= self.last_truth_t:      # tick 0 is repeated until every node is up
             return
         self.last_truth_t = t
-        self.recorder.ground_truth(t, p.position.x, p.position.y, _yaw(p.orientation),
-                                   self.vacuum, self.state or '')
+        self.recorder.ground_truth(t, stats['x'], stats['y'], stats['yaw'], stats['vacuum'],
+                                   self.state or '')
 
     def _on_estimate(self, msg: Odometry) -> None:
         p = msg.pose.pose
         t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         if all(math.isfinite(v) for v in (p.position.x, p.position.y)):
-            self.recorder.estimate(t, p.position.x, p.position.y, _yaw(p.orientation))
+            self.recorder.estimate(t, p.position.x, p.position.y, yaw_of(p.orientation))
 
     def _on_event(self, msg: String) -> None:
         self.recorder.event(json.loads(msg.data))
-
-    def _on_stats(self, msg: String) -> None:
-        self.stats = json.loads(msg.data)
-
-    def _on_vacuum(self, msg: Bool) -> None:
-        self.vacuum = bool(msg.data)
 
     def _on_state(self, msg: String) -> None:
         self.state = msg.data

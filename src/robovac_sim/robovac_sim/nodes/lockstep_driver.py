@@ -18,12 +18,12 @@ from diagnostic_msgs.msg import KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from ..ros_params import Param, ParameterError, declare_parameters
 from ..world_spec import WorldError
 from ..world_view import ReplicaWorldView, WorldView
+from .qos import ACK, RELIABLE
 
 COMMON_PARAMS = [
     Param('seed', 0, "seed of this driver's noise", lambda v: v >= 0, '>= 0'),
@@ -31,7 +31,6 @@ COMMON_PARAMS = [
           lambda v: bool(v), 'a path is required unless the node runs in the world process'),
     Param('noise', True, 'realistic noise; tests switch it off only to check an algorithm'),
 ]
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class LockstepDriver(Node):
@@ -47,7 +46,7 @@ class LockstepDriver(Node):
         self._owns_view = world_view is None
         # One stream per driver, fixed by the run's seed and the driver's name.
         self.rng = np.random.default_rng([self.p['seed'], zlib.crc32(name.encode())])
-        self.ack_pub = self.create_publisher(KeyValue, '/sim/lockstep_ack', QoSProfile(depth=50))
+        self.ack_pub = self.create_publisher(KeyValue, '/sim/lockstep_ack', ACK)
         self.create_subscription(Odometry, '/sim/ground_truth', self._on_truth, RELIABLE)
         self.create_subscription(JointState, '/sim/wheel_angles', self._on_wheels, RELIABLE)
         self.trigger = trigger

@@ -10,17 +10,18 @@ Program lines: ``wait S`` | ``duty L R S`` | ``goto X Y`` | ``turn YAW`` |
 """
 from __future__ import annotations
 
-import math
 
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool, Float64MultiArray, String
 
 from ..ros_params import Param, declare_parameters
 from ..scripted_program import ProgramError, ScriptedProgram, parse_program
+from .conversions import yaw_of
 from .lockstep_driver import run_driver
+from .qos import LATCHED, RELIABLE
 
 PARAMS = [
     Param('program', ['wait 1.0'], 'the commands to play, one per line', kind=list),
@@ -28,8 +29,6 @@ PARAMS = [
     Param('start_time_s', 3.5, 'and until this sim time: a tick boundary that does not '
           'depend on when /imu/data arrives, so runs repeat exactly', lambda v: v >= 0, '>= 0'),
 ]
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class ScriptedDriver(Node):
@@ -40,16 +39,14 @@ class ScriptedDriver(Node):
             self.program = ScriptedProgram(parse_program(self.p['program']))
         except ProgramError as err:
             raise SystemExit(f'scripted_driver: parameter program: {err}') from None
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.duty_pub = self.create_publisher(Float64MultiArray, '/wheel_duty', reliable)
-        self.vacuum_pub = self.create_publisher(Bool, '/vacuum', reliable)
+        self.duty_pub = self.create_publisher(Float64MultiArray, '/wheel_duty', RELIABLE)
+        self.vacuum_pub = self.create_publisher(Bool, '/vacuum', RELIABLE)
         self.state_pub = self.create_publisher(String, '/robovac/state', LATCHED)
         # Answer each tick on its ground truth (published just before /clock), so the
         # command always uses the pose of the same tick: runs repeat exactly.
-        self.create_subscription(Odometry, '/sim/ground_truth', self._on_truth, reliable)
+        self.create_subscription(Odometry, '/sim/ground_truth', self._on_truth, RELIABLE)
         self.create_subscription(Imu, '/imu/data', self._on_imu, qos_profile_sensor_data)
         self.calibrated = not self.p['wait_for_calibration']
-        self.pose = None
         self.state = None
         self._set_state('CALIBRATING')
 
@@ -62,13 +59,12 @@ class ScriptedDriver(Node):
         self.calibrated = True
 
     def _on_truth(self, msg: Odometry) -> None:
-        q = msg.pose.pose.orientation
-        yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
-        self.pose = (msg.pose.pose.position.x, msg.pose.pose.position.y, yaw)
+        pose = (msg.pose.pose.position.x, msg.pose.pose.position.y,
+                yaw_of(msg.pose.pose.orientation))
         t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         left = right = 0.0
         if self.calibrated and t + 1e-9 >= self.p['start_time_s']:
-            cmd = self.program.command(t, self.pose)
+            cmd = self.program.command(t, pose)
             left, right = cmd.duty
             self.vacuum_pub.publish(Bool(data=cmd.vacuum))
             self._set_state('DONE' if cmd.done else 'CLEANING')

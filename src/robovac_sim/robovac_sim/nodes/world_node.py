@@ -19,7 +19,7 @@ from diagnostic_msgs.msg import KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import BatteryState, JointState
 from std_msgs.msg import Bool, Float32, Float64MultiArray, String
@@ -29,9 +29,9 @@ from ..ros_params import Param, declare_parameters, non_negative, one_of, positi
 from ..simulator import SimConfig, Simulator
 from ..world_spec import WorldError, load_world
 from ..world_view import quiet_stdout
-from .evaluator import EVENTS_QOS
 from .lockstep_driver import run_driver
 from .conversions import battery_msg, ground_truth_msg, time_msg, wheel_angles_msg
+from .qos import ACK, EVENTS, RELIABLE
 
 PARAMS = [
     Param('world_file', '', 'world file (robovac world format v1)', lambda v: bool(v),
@@ -71,17 +71,16 @@ class WorldNode(Node):
         self.sim = Simulator(spec, sim_cfg, self.p['seed'], self.client,
                              initial_soc=self.p['initial_battery_soc'])
         self.dirt_detector = DirtDetector(DirtConfig(), self.sim.rng)
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10)
-        self.gt_pub = self.create_publisher(Odometry, '/sim/ground_truth', reliable)
-        self.wheels_pub = self.create_publisher(JointState, '/sim/wheel_angles', reliable)
-        self.event_pub = self.create_publisher(String, '/sim/events', EVENTS_QOS)
-        self.stats_pub = self.create_publisher(String, '/sim/stats', 10)
+        self.gt_pub = self.create_publisher(Odometry, '/sim/ground_truth', RELIABLE)
+        self.wheels_pub = self.create_publisher(JointState, '/sim/wheel_angles', RELIABLE)
+        self.event_pub = self.create_publisher(String, '/sim/events', EVENTS)
+        self.stats_pub = self.create_publisher(String, '/sim/stats', RELIABLE)
         self.battery_pub = self.create_publisher(BatteryState, '/battery_state', 10)
         self.dirt_pub = self.create_publisher(Float32, '/dirt_detect', qos_profile_sensor_data)
-        self.create_subscription(Float64MultiArray, '/wheel_duty', self._on_duty, reliable)
-        self.create_subscription(Bool, '/vacuum', self._on_vacuum, reliable)
-        self.create_subscription(KeyValue, '/sim/lockstep_ack', self._on_ack, QoSProfile(depth=50))
+        self.create_subscription(Float64MultiArray, '/wheel_duty', self._on_duty, RELIABLE)
+        self.create_subscription(Bool, '/vacuum', self._on_vacuum, RELIABLE)
+        self.create_subscription(KeyValue, '/sim/lockstep_ack', self._on_ack, ACK)
         self.duty = (0.0, 0.0)
         self.vacuum = False
         self.participants = {n for n in self.p['lockstep_participants'] if n}
@@ -138,7 +137,9 @@ class WorldNode(Node):
     def _publish_truth(self) -> None:
         """The tick's truth goes out before its clock: the drivers sample on it."""
         self.wheels_pub.publish(wheel_angles_msg(self.sim.t, self.sim.wheel_state()))
-        self.gt_pub.publish(ground_truth_msg(self.sim.ground_truth()))
+        truth = self.sim.ground_truth()
+        self.gt_pub.publish(ground_truth_msg(truth))
+        self.stats_pub.publish(String(data=json.dumps(self._stats(truth))))
 
     def _publish_tick(self) -> None:
         self.pending = self.participants - self.absent
@@ -191,7 +192,6 @@ class WorldNode(Node):
             self.event_pub.publish(String(data=json.dumps(ev.__dict__)))
             if ev.kind in ('collision', 'fall', 'room_exit', 'battery_depleted'):
                 self.get_logger().warn(f'{ev.kind} at t={ev.t:.2f} ({ev.x:.2f}, {ev.y:.2f})')
-        self.stats_pub.publish(String(data=json.dumps(self._stats())))
         if t + 1e-9 >= self.next_battery_t:
             self.battery_pub.publish(battery_msg(self.sim.battery, t, self.sim.is_docked()))
             self.next_battery_t = t + 1.0 / self.p['battery_rate_hz']
@@ -202,9 +202,12 @@ class WorldNode(Node):
             self.next_dirt_t = t + window
         self._publish_tick()
 
-    def _stats(self) -> dict:
+    def _stats(self, truth) -> dict:
+        """The tick's record for the evaluator: pose, the vacuum the last step applied,
+        counters. One message, so no two topics can race in the record."""
         c = self.sim.counters
-        return {'t': self.sim.t, 'collisions': c.collisions, 'falls': c.falls,
+        return {'t': truth.t, 'x': truth.x, 'y': truth.y, 'yaw': truth.yaw,
+                'vacuum': self.sim.vacuum_on, 'collisions': c.collisions, 'falls': c.falls,
                 'room_exits': c.room_exits, 'dirt_total': self.sim.dirt.total,
                 'dirt_removed': self.sim.dirt.removed, 'battery_soc': self.sim.battery.soc,
                 'battery_depleted': bool(self.sim.battery.depleted),
