@@ -29,7 +29,10 @@ class RobotHandles:
         return (self.left_wheel, self.right_wheel)
 
 
-def create_robot(client: int, pose, dims: RobotDimensions = ROBOT) -> RobotHandles:
+def create_robot(client: int, pose, dims: RobotDimensions = ROBOT,
+                 wheel_radii: tuple[float, float] | None = None) -> RobotHandles:
+    """The robot at ``pose``; ``wheel_radii`` (left, right) are the true radii, which
+    differ from the nominal one the way cheap tyres do (the odometry's systematic error)."""
     x, y, yaw = pose
     chassis_h = dims.height_m - dims.chassis_bottom_m
     # Base frame at wheel-axle height; collision shapes are offset from it.
@@ -51,9 +54,10 @@ def create_robot(client: int, pose, dims: RobotDimensions = ROBOT) -> RobotHandl
                                visualFramePosition=[0, 0, chassis_z],
                                rgbaColor=(0.15, 0.15, 0.18, 1), physicsClientId=client)
     wheel_orn = pb.getQuaternionFromEuler([math.pi / 2, 0, 0])
-    wheel = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=dims.wheel_radius_m,
-                                    height=dims.wheel_width_m, collisionFrameOrientation=wheel_orn,
-                                    physicsClientId=client)
+    radii = wheel_radii or (dims.wheel_radius_m, dims.wheel_radius_m)
+    wheels = [pb.createCollisionShape(pb.GEOM_CYLINDER, radius=r, height=dims.wheel_width_m,
+                                      collisionFrameOrientation=wheel_orn,
+                                      physicsClientId=client) for r in radii]
     wheel_vis = pb.createVisualShape(pb.GEOM_CYLINDER, radius=dims.wheel_radius_m,
                                      length=dims.wheel_width_m, visualFrameOrientation=wheel_orn,
                                      rgbaColor=(0.05, 0.05, 0.05, 1), physicsClientId=client)
@@ -65,7 +69,7 @@ def create_robot(client: int, pose, dims: RobotDimensions = ROBOT) -> RobotHandl
         basePosition=[x, y, axle + 0.001],
         baseOrientation=pb.getQuaternionFromEuler([0, 0, yaw]),
         linkMasses=[wheel_mass, wheel_mass],
-        linkCollisionShapeIndices=[wheel, wheel],
+        linkCollisionShapeIndices=wheels,
         linkVisualShapeIndices=[wheel_vis, wheel_vis],
         linkPositions=[[0, half, 0], [0, -half, 0]],
         linkOrientations=[[0, 0, 0, 1], [0, 0, 0, 1]],

@@ -32,6 +32,7 @@ class SimConfig:
     dock_tolerance_m: float = 0.05        # charging contacts meet within this distance
     dock_yaw_tolerance_rad: float = 0.35  # and this heading error
     collision_gap_s: float = 0.25         # contacts closer in time than this are one collision
+    wheel_radius_error_std: float = 0.005  # per-wheel true radius vs nominal, drawn per seed
 
     def __post_init__(self):
         if not (30.0 <= self.physics_rate_hz <= 2000.0):
@@ -82,7 +83,9 @@ class Simulator:
         pb.setTimeStep(1.0 / config.physics_rate_hz, physicsClientId=client)
         pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=client)
         self.built: BuiltWorld = build_world(spec, client)
-        self.robot: RobotHandles = create_robot(client, spec.start_pose, dims)
+        err = self.rng.normal(0.0, config.wheel_radius_error_std, 2)
+        self.wheel_radii = tuple(float(dims.wheel_radius_m * (1.0 + e)) for e in err)
+        self.robot: RobotHandles = create_robot(client, spec.start_pose, dims, self.wheel_radii)
         self.view = WorldView(client, self.robot)
         mismatch = config.motor.gain_mismatch
         self.motors = (DcMotor(config.motor, 1.0 - mismatch / 2.0),
