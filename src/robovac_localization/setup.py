@@ -24,7 +24,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            
+            'ukf = robovac_localization.ukf_node:main',
         ],
     },
 )

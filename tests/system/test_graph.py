@@ -107,7 +107,7 @@ def test_run_completes_and_scores_every_key(wall_run):
     assert METRIC_KEYS <= set(metrics), METRIC_KEYS - set(metrics)
     assert metrics['world'] == 'tb3_world' and metrics['seed'] == 3
     assert metrics['final_state'] == 'DONE' and metrics['completed'] is True
-    assert metrics['ate_rmse_m'] is None          # no estimator in the graph yet: null
+    assert 0 < metrics['ate_rmse_m'] < 5          # the ukf node's estimate was scored
     assert metrics['sim_time_s'] > 60
 
 

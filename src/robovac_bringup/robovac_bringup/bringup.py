@@ -29,6 +29,7 @@ NODES = {
     'wheel_encoder_driver': ('robovac_sim.nodes.wheel_encoder_driver', True),
     'cliff_driver': ('robovac_sim.nodes.cliff_driver', True),
     'evaluator': ('robovac_sim.nodes.evaluator', True),
+    'ukf': ('robovac_localization.ukf_node', True),
     'scripted_driver': ('robovac_sim.nodes.scripted_driver', True),
     'bag_recorder': ('robovac_bringup.bag_recorder', True),
 }
@@ -121,7 +122,9 @@ def run_params(args, nodes: list[str]) -> dict:
         if name in DRIVERS or name in ('world', 'evaluator'):
             p['seed'] = args.seed
     w = node('world')
+    stack = [n for n in nodes if n not in participants + ['world', 'bag_recorder']]
     w.update(world_file=world, clock_mode=args.clock, lockstep_participants=participants or [''],
+             wait_for_nodes=stack or [''],
              wait_for_controller='scripted_driver' in nodes or w.get('wait_for_controller', True),
              gui=bool(args.gui))
     if 'scripted_driver' not in nodes:

@@ -58,6 +58,32 @@ def one_of(*choices) -> Callable[[Any], bool]:
     return lambda v: v in choices
 
 
+def finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def run_node(factory, args=None, clean_errors: tuple = ()) -> None:
+    """The Jazzy node idiom, with start-up errors reported as one clear line."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (ParameterError, *clean_errors) as err:
+        raise SystemExit(f'{err}') from None
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RuntimeError:
+        if rclpy.ok():          # a Ctrl-C inside rclpy's message take surfaces as this
+            raise
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
 def declare_parameters(node, table: list[Param]) -> dict:
     """Declare every parameter of ``table`` on ``node`` and return their validated values."""
     values = {}

@@ -33,6 +33,21 @@ cliff_driver:
     rate_hz: 20.0
     noise: true
 
+ukf:
+  ros__parameters:
+    fast_rate_hz: 20.0            # seed: the fast filter on the IMU ...
+    slow_rate_hz: 4.0             # ... and the slow one on the wheels
+    wheel_base_m: 0.235
+    wheel_radius_m: 0.035
+    encoder_counts_per_rev: 20
+    accel_noise_std: 0.05         # m/s^2
+    gyro_noise_std: 0.01          # rad/s
+    process_accel_std: 0.5        # m/s^2
+    process_yaw_accel_std: 2.0    # rad/s^2
+    process_pose_std: 0.002       # m per fast step
+    wheel_speed_noise_std: 0.02   # m/s
+    mahalanobis_gate: 0.0         # 0: off
+
 evaluator:
   ros__parameters:
     output_dir: out/run

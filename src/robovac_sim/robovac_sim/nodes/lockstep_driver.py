@@ -13,14 +13,12 @@ from __future__ import annotations
 import zlib
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import KeyValue
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ..ros_params import Param, ParameterError, declare_parameters
+from ..ros_params import Param, declare_parameters, run_node
 from ..world_spec import WorldError
 from ..world_view import ReplicaWorldView, WorldView
 from .qos import ACK, RELIABLE
@@ -88,20 +86,5 @@ class LockstepDriver(Node):
 
 
 def run_driver(factory, args=None) -> None:
-    """The Jazzy node idiom, with start-up errors reported as one clear line."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = factory()
-        rclpy.spin(node)
-    except (ParameterError, WorldError) as err:
-        raise SystemExit(f'{err}') from None
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if rclpy.ok():          # a Ctrl-C inside rclpy's message take surfaces as this
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """run_node for the simulator's nodes: a bad world file is a clean error too."""
+    run_node(factory, args, (WorldError,))

@@ -44,6 +44,8 @@ PARAMS = [
     Param('lockstep_participants', ['sonar_driver', 'imu_driver', 'wheel_encoder_driver',
                                     'cliff_driver'],
           'nodes that acknowledge every tick on /sim/lockstep_ack', kind=list),
+    Param('wait_for_nodes', [], 'nodes whose subscriptions must be up before time starts '
+          '(the stack: a filter that misses the start never recovers it)', kind=list),
     Param('wait_for_controller', True, 'lockstep waits for a /wheel_duty answer each tick'),
     Param('lockstep_timeout_s', 1.0, 'wall seconds to wait for a tick before going on',
           positive, '> 0'),
@@ -99,7 +101,8 @@ class WorldNode(Node):
         self.get_logger().info(
             f"world '{spec.name}' ready: {self.p['clock_mode']} clock, "
             f"{self.p['control_period_s'] * 1e3:.0f} ms ticks, seed {self.p['seed']}, "
-            f"waiting for {sorted(self.participants) or 'nobody'}")
+            f"waiting for {sorted(self.participants) or 'nobody'}; true wheel radii "
+            f"{self.sim.wheel_radii[0] * 1e3:.2f} / {self.sim.wheel_radii[1] * 1e3:.2f} mm")
         self._publish_tick()
 
     def _connect(self) -> int:
@@ -152,11 +155,20 @@ class WorldNode(Node):
         if self.p['clock_mode'] != 'lockstep':
             return
         if not self.started:
-            if not (self.participants <= self.seen and self.answered):
+            if not (self.participants <= self.seen and self.answered and self._listening()):
                 return
             self.started = True
         if not self.pending and self.answered:
             self._advance()
+
+    def _listening(self) -> bool:
+        """Every node of wait_for_nodes is in the graph with its subscriptions discovered."""
+        present = dict(self.get_node_names_and_namespaces())
+        for name in self.p['wait_for_nodes']:
+            if name and (name not in present or not
+                         self.get_subscriber_names_and_types_by_node(name, present[name])):
+                return False
+        return True
 
     def _on_timer(self) -> None:
         now = time.monotonic()
@@ -166,6 +178,8 @@ class WorldNode(Node):
         if not self.started:
             if now - self.start_wall > self.p['startup_timeout_s']:
                 missing = sorted(self.participants - self.seen)
+                if not self._listening():
+                    missing.append(f"one of {[n for n in self.p['wait_for_nodes'] if n]}")
                 self.get_logger().warn(f'starting without {missing}: no answer in '
                                        f"{self.p['startup_timeout_s']:.0f} s")
                 self.absent |= set(missing)

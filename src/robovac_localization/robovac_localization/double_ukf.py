@@ -1,0 +1,212 @@
+"""The seed's double UKF (section 3.2.1, figures 1-2) on filterpy.
+
+A fast filter at 20 Hz takes the IMU, a slow one at 4 Hz the wheels. Sigma points are
+drawn once per slow step and carried through the five fast steps; the slow filter's
+process estimate is those same points after the fast filter's five steps, never a
+fresh 0.25 s extrapolation of the state.
+
+filterpy does the unscented transform and the Kalman update; what it cannot express
+is carrying points across its own update, which is the few lines of ``_remap``: after
+each fast update the carried points are moved by the affine map that takes their
+spread to the posterior covariance, so they keep the shape the nonlinear motion gave
+them while matching the posterior mean and covariance exactly. On a linear model
+that is the same as redrawing, so the result equals filterpy's own filter (tested).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter, unscented_transform
+
+from .models import (DIM_X, LocalizationConfig, fast_process_noise, motion, process_noise,
+                     residual_x, state_add, state_mean, velocity_measurement, wheel_noise,
+                     yaw_rate_measurement)
+
+
+@dataclass
+class FilterHealth:
+    """Counters the node reports on /diagnostics."""
+
+    fast_steps: int = 0
+    slow_steps: int = 0
+    nan_dropped: int = 0          # measurements with NaN/Inf, not fused
+    gated: int = 0                # innovations beyond the Mahalanobis gate
+    resets: int = 0               # covariance lost positive definiteness
+    last_reset: str = ''
+    counts: dict = field(default_factory=dict)
+
+
+def sigma_points(config: LocalizationConfig) -> MerweScaledSigmaPoints:
+    return MerweScaledSigmaPoints(DIM_X, alpha=config.alpha, beta=config.beta,
+                                  kappa=config.kappa, subtract=residual_x)
+
+
+def make_ukf(config: LocalizationConfig, dim_z: int, hx, dt: float, fx=motion
+             ) -> UnscentedKalmanFilter:
+    """A filterpy UKF over the robot state with angle-safe mean, residual and add."""
+    return UnscentedKalmanFilter(dim_x=DIM_X, dim_z=dim_z, dt=dt, hx=hx, fx=fx,
+                                 points=sigma_points(config), x_mean_fn=state_mean,
+                                 residual_x=residual_x, state_add=state_add)
+
+
+def is_spd(p: np.ndarray) -> bool:
+    if not np.all(np.isfinite(p)) or not np.allclose(p, p.T, atol=1e-9):
+        return False
+    try:
+        np.linalg.cholesky(p)
+        return True
+    except np.linalg.LinAlgError:
+        return False
+
+
+def _sqrt(p: np.ndarray) -> np.ndarray:
+    return np.linalg.cholesky(0.5 * (p + p.T) + 1e-12 * np.eye(len(p)))
+
+
+class DoubleUkf:
+    def __init__(self, config: LocalizationConfig, x0=None, p0=None, fx=motion,
+                 fast_hx=yaw_rate_measurement, slow_hx=velocity_measurement,
+                 fast_q=fast_process_noise, fast_r=None, slow_r=wheel_noise):
+        self.config = config
+        self.fast_dt = 1.0 / config.fast_rate_hz
+        self.slow_dt = 1.0 / config.slow_rate_hz
+        self.fast = make_ukf(config, 1, fast_hx, self.fast_dt, fx)
+        self.slow = make_ukf(config, 2, slow_hx, self.slow_dt, fx)
+        self.fast_r = fast_r if fast_r is not None else np.array([[config.gyro_noise_std ** 2]])
+        self.fast_q, self.slow_r = fast_q, slow_r
+        self.fx = fx
+        self.x = np.zeros(DIM_X) if x0 is None else np.array(x0, dtype=float)
+        self.P = np.diag([1e-6, 1e-6, 1e-6, 1e-4, 1e-4]) if p0 is None else np.array(p0, float)
+        self.health = FilterHealth()
+        self._good = (self.x.copy(), self.P.copy())
+        self._draw()
+
+    # --- the shared sigma points -----------------------------------------------------------
+    def _draw(self) -> None:
+        """Sigma points of the current estimate: done once per slow step (figure 2)."""
+        self.points = self.fast.points_fn.sigma_points(self.x, self.P)
+
+    def _remap(self, prior_mean, prior_cov) -> None:
+        """Move the carried points from (prior_mean, prior_cov) onto (x, P)."""
+        m = _sqrt(self.P) @ np.linalg.inv(_sqrt(prior_cov))
+        dev = np.array([residual_x(p, prior_mean) for p in self.points])
+        self.points = np.array([state_add(self.x, m @ d) for d in dev])
+
+    def _gate(self, ukf: UnscentedKalmanFilter) -> bool:
+        gate = self.config.mahalanobis_gate
+        return gate > 0 and float(np.sqrt(ukf.y @ ukf.SI @ ukf.y)) > gate
+
+    def _commit(self, where: str) -> None:
+        if is_spd(self.P) and np.all(np.isfinite(self.x)):
+            self._good = (self.x.copy(), self.P.copy())
+            return
+        self.health.resets += 1
+        self.health.last_reset = f'{where}: covariance lost positive definiteness; reset to ' \
+                                 'the last good state'
+        self.x, self.P = self._good[0].copy(), self._good[1].copy()
+        self._draw()
+
+    # --- the two filters -------------------------------------------------------------------
+    def fast_step(self, dt: float, accel_x: float, gyro_z: float) -> bool:
+        """One fast step: carry the points dt forward with the accelerometer (eq 3.21),
+        correct with the gyro (eq 3.22). Returns True if the gyro was fused."""
+        if not (math.isfinite(dt) and dt > 0):
+            self.health.nan_dropped += 1
+            return False
+        if not math.isfinite(accel_x):
+            self.health.nan_dropped += 1
+            accel_x = 0.0
+        self.health.fast_steps += 1
+        self.points = np.array([self.fx(p, dt, accel_x) for p in self.points])
+        f = self.fast
+        mean, spread = unscented_transform(self.points, f.Wm, f.Wc, None, state_mean,
+                                           residual_x)
+        f.x, f.P = mean, spread + self.fast_q(self.config, dt)
+        # the points must carry the process noise too, as filterpy's redraw after predict
+        # does: else the gain and the gate see the spread without Q (K too small)
+        self.x, self.P = f.x.copy(), f.P.copy()
+        try:
+            self._remap(mean, spread)
+        except np.linalg.LinAlgError:
+            pass                      # a lost P is caught by _commit below
+        f.sigmas_f = self.points
+        fused = False
+        prior = (f.x.copy(), f.P.copy())
+        if math.isfinite(gyro_z):
+            f.update(np.array([gyro_z]), R=self.fast_r)
+            if self._gate(f):
+                self.health.gated += 1
+                f.x, f.P = prior
+            else:
+                fused = True
+        else:
+            self.health.nan_dropped += 1
+        self.x, self.P = f.x.copy(), 0.5 * (f.P + f.P.T)
+        try:
+            self._remap(*prior)
+        except np.linalg.LinAlgError:
+            if is_spd(self.P):
+                self._draw()          # else _commit resets and redraws
+        self._commit('fast filter')
+        return fused
+
+    def slow_step(self, v_wheel: float, w_wheel: float, dt: float | None = None) -> bool:
+        """One slow step: the carried points are the process estimate; correct with the
+        wheel velocities (eqs 3.26-3.27), then draw the next set of points."""
+        dt = self.slow_dt if dt is None else dt
+        fused = False
+        if math.isfinite(v_wheel) and math.isfinite(w_wheel) and dt > 0:
+            self.health.slow_steps += 1
+            s = self.slow
+            s.sigmas_f = self.points
+            s.x, s.P = self.x.copy(), self.P.copy()
+            s.update(np.array([v_wheel, w_wheel]), R=self.slow_r(self.config, dt))
+            if self._gate(s):
+                self.health.gated += 1
+            else:
+                self.x, self.P = s.x.copy(), 0.5 * (s.P + s.P.T)
+                fused = True
+        else:
+            self.health.nan_dropped += 1
+        self._commit('slow filter')
+        self._draw()
+        return fused
+
+
+class FastOnlyUkf:
+    """The fast filter alone (IMU only), plain filterpy: the benchmark's comparison."""
+
+    def __init__(self, config: LocalizationConfig):
+        self.config = config
+        self.ukf = make_ukf(config, 1, yaw_rate_measurement, 1.0 / config.fast_rate_hz)
+        self.ukf.P = np.diag([1e-6, 1e-6, 1e-6, 1e-4, 1e-4])
+        self.ukf.R = np.array([[config.gyro_noise_std ** 2]])
+
+    def step(self, dt: float, accel_x: float, gyro_z: float) -> None:
+        self.ukf.Q = fast_process_noise(self.config, dt)
+        self.ukf.predict(dt, accel_x=accel_x)
+        self.ukf.update(np.array([gyro_z]))
+
+    @property
+    def x(self):
+        return self.ukf.x
+
+
+class SlowOnlyUkf:
+    """The slow filter alone (wheels only, constant-velocity prediction over 0.25 s)."""
+
+    def __init__(self, config: LocalizationConfig):
+        self.config = config
+        self.ukf = make_ukf(config, 2, velocity_measurement, 1.0 / config.slow_rate_hz)
+        self.ukf.P = np.diag([1e-6, 1e-6, 1e-6, 1e-4, 1e-4])
+
+    def step(self, dt: float, v_wheel: float, w_wheel: float) -> None:
+        self.ukf.Q = process_noise(self.config, dt) * (dt * self.config.fast_rate_hz)
+        self.ukf.predict(dt)
+        self.ukf.update(np.array([v_wheel, w_wheel]), R=wheel_noise(self.config, dt))
+
+    @property
+    def x(self):
+        return self.ukf.x

@@ -1,0 +1,135 @@
+"""The localization pipeline without ROS: time-ordered IMU and encoder samples in,
+estimates out. The ukf node and the benchmark both run this one class.
+
+``MeasurementSync`` puts the two sensor streams in stamp order, so a sample is fused
+at the same point of the sequence whatever order DDS delivered the two topics in:
+the node then repeats exactly for a fixed seed, as the lockstep world does.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .double_ukf import DoubleUkf, FastOnlyUkf, SlowOnlyUkf
+from .models import LocalizationConfig, wheel_velocities
+from .wheel_odometry import ImuDeadReckoning, WheelOdometry
+
+ESTIMATORS = ('wheel', 'imu', 'fast', 'slow', 'double')
+
+
+@dataclass(frozen=True)
+class Sample:
+    t: float
+    imu: tuple | None = None        # (accel_x m/s^2, gyro_z rad/s)
+    wheels: tuple | None = None     # (left rad, right rad)
+
+
+class MeasurementSync:
+    """Release samples in stamp order once both streams have reached that stamp."""
+
+    def __init__(self, max_lag_s: float = 0.5):
+        self.imu: dict[float, tuple] = {}
+        self.wheels: dict[float, tuple] = {}
+        self.newest = {'imu': -math.inf, 'wheels': -math.inf}
+        self.released = -math.inf
+        self.max_lag_s = max_lag_s
+        self.stale = 0                  # samples older than one already released
+
+    def push(self, stream: str, t: float, value: tuple) -> None:
+        if t <= self.released:
+            self.stale += 1
+            return
+        getattr(self, stream)[t] = value
+        self.newest[stream] = max(self.newest[stream], t)
+
+    def pop(self) -> list[Sample]:
+        """Samples whose stamp both streams have reached (or that are too old to wait)."""
+        horizon = min(self.newest.values())
+        latest = max(self.newest.values())
+        ready = sorted(t for t in set(self.imu) | set(self.wheels)
+                       if t <= horizon or t < latest - self.max_lag_s)
+        out = [Sample(t, self.imu.pop(t, None), self.wheels.pop(t, None)) for t in ready]
+        if out:
+            self.released = out[-1].t
+        return out
+
+
+class Localizer:
+    """One estimator fed with samples in stamp order. ``estimate`` is [x, y, th, v, w]."""
+
+    def __init__(self, config: LocalizationConfig, estimator: str = 'double'):
+        if estimator not in ESTIMATORS:
+            raise ValueError(f'estimator must be one of {ESTIMATORS}, got {estimator!r}')
+        self.config = config
+        self.kind = estimator
+        self.wheel = WheelOdometry(config)
+        self.filter = {'double': lambda: DoubleUkf(config), 'fast': lambda: FastOnlyUkf(config),
+                       'slow': lambda: SlowOnlyUkf(config), 'imu': ImuDeadReckoning,
+                       'wheel': lambda: None}[estimator]()
+        self.t = None
+        self.last_imu_t = None
+        self.fast_count = 0
+        self.slow_anchor = None        # (t, left, right) at the last slow step
+        self.latest_wheels = None
+
+    @property
+    def estimate(self) -> np.ndarray:
+        if self.kind == 'wheel':
+            return self.wheel.state
+        return self.filter.state if self.kind == 'imu' else self.filter.x
+
+    @property
+    def covariance(self):
+        return getattr(self.filter, 'P', None) if self.kind == 'double' else None
+
+    def step(self, sample: Sample) -> bool:
+        """Fuse one sample; True when the estimate changed (a fast step ran)."""
+        self.t = sample.t
+        if sample.wheels is not None:
+            self.latest_wheels = (sample.t, *sample.wheels)
+            self.wheel.update(sample.t, *sample.wheels)
+            if self.slow_anchor is None:
+                self.slow_anchor = self.latest_wheels
+        if self.kind == 'wheel':
+            return sample.wheels is not None
+        if self.kind == 'slow':
+            return self._slow_only()
+        if sample.imu is None:
+            return False
+        if self.last_imu_t is None:
+            self.last_imu_t = sample.t
+            return False
+        dt = sample.t - self.last_imu_t
+        self.last_imu_t = sample.t
+        accel_x, gyro_z = sample.imu
+        if self.kind == 'imu':
+            self.filter.step(dt, accel_x, gyro_z)
+            return True
+        self.filter.fast_step(dt, accel_x, gyro_z) if self.kind == 'double' else \
+            self.filter.step(dt, accel_x, gyro_z)
+        self.fast_count += 1
+        if self.kind == 'double' and self.fast_count >= self.config.fast_steps_per_slow:
+            self.fast_count = 0
+            self.filter.slow_step(*self._wheel_velocity())
+        return True
+
+    def _wheel_velocity(self):
+        """[v, omega, dt] from the encoders since the last slow step (eq 3.59)."""
+        if self.latest_wheels is None or self.slow_anchor is None or \
+                self.latest_wheels[0] <= self.slow_anchor[0]:
+            return math.nan, math.nan, 1.0 / self.config.slow_rate_hz
+        (t1, l1, r1), (t0, l0, r0) = self.latest_wheels, self.slow_anchor
+        self.slow_anchor = self.latest_wheels
+        v, w = wheel_velocities(l1 - l0, r1 - r0, t1 - t0, self.config)
+        return v, w, t1 - t0
+
+    def _slow_only(self) -> bool:
+        if self.latest_wheels is None or self.slow_anchor is None:
+            return False
+        if self.latest_wheels[0] - self.slow_anchor[0] + 1e-9 < 1.0 / self.config.slow_rate_hz:
+            return False
+        v, w, dt = self._wheel_velocity()
+        self.filter.step(dt, v, w)
+        return True
