@@ -158,6 +158,14 @@ def test_every_sensor_topic_arrives_with_type_frame_units_and_rate(wall_run):
                                      ('/wheel_duty', 'std_msgs/msg/Float64MultiArray'),
                                      ('/robovac/state', 'std_msgs/msg/String')):
             assert _messages(reader, topic)[0] == kind_expected
+        for topic in ('/odometry/filtered', '/odometry/wheel'):    # the ukf node, at 20 Hz
+            kind, odom = _messages(reader, topic)
+            assert kind == 'nav_msgs/msg/Odometry'
+            assert {(m.header.frame_id, m.child_frame_id) for m in odom} == {('odom', 'base_link')}
+            assert 18 < _rate(odom) < 22
+        _, filtered = _messages(reader, '/odometry/filtered')
+        cov = np.array(filtered[-1].pose.covariance).reshape(6, 6)[np.ix_([0, 1, 5], [0, 1, 5])]
+        assert np.allclose(cov, cov.T) and np.all(np.linalg.eigvalsh(cov) > 0)
         assert not [c.topic for c in reader.connections if c.topic.startswith('/sim/')]
     finally:
         reader.close()
