@@ -72,7 +72,10 @@ def test_node_survives_nan_stale_and_bad_messages(graph):
         wheel = 0.1 * t / 0.035
         js.position = [wheel if left is None else left, wheel]
         joint_pub.publish(js)
-        executor.spin_once(timeout_sec=0.01)
+        # Pace like the 20 Hz drivers: the node's sensor-data queues are 5 deep.
+        pace = time.monotonic() + 0.02
+        while time.monotonic() < pace:
+            executor.spin_once(timeout_sec=0.005)
 
     for k in range(1, 40):
         send(k)
@@ -82,7 +85,7 @@ def test_node_survives_nan_stale_and_bad_messages(graph):
     send(42, names=('a', 'b'))                   # not our joints
     for k in range(43, 80):
         send(k)
-    spin_until(executor, lambda: estimates and estimates[-1].header.stamp.sec >= 3, 20,
+    spin_until(executor, lambda: estimates and estimates[-1].header.stamp.sec >= 3, 30,
                'estimates after the bad input')
     assert proc.poll() is None, proc.stdout.read().decode()[-2000:]
     last = estimates[-1]
@@ -96,5 +99,5 @@ def test_node_survives_nan_stale_and_bad_messages(graph):
         return {kv.key: int(kv.value) for kv in diagnostics[-1].status[0].values}
     spin_until(executor, lambda: counters().get('nan_dropped', 0) >= 2 and
                counters().get('out_of_order', 0) >= 1 and counters().get('bad_messages', 0) >= 1,
-               10, 'diagnostics naming the dropped input')
+               30, 'diagnostics naming the dropped input')
     assert diagnostics[-1].status[0].level == DiagnosticStatus.WARN
