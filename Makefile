@@ -34,3 +34,9 @@ test-fast: venv
 
 clean:
 	rm -rf $(VENV) out build install log
+
+# Localization benchmark: every estimator replayed on recorded lockstep runs (3 worlds x
+# 3 seeds x straight/turns/loop, ~25-30 min on 2 cores); ARGS=--quick for one short world.
+.PHONY: bench-localization
+bench-localization: venv
+	$(PY) benchmarks/localization.py $(ARGS)
