@@ -130,9 +130,9 @@ def test_double_ukf_equals_a_linear_kalman_filter_on_a_linear_model():
 
 
 def _filterpy_ukf(fx, hx, x0, p0, q, r):
-    points = MerweScaledSigmaPoints(5, alpha=CFG.alpha, beta=CFG.beta, kappa=CFG.kappa,
+    points = MerweScaledSigmaPoints(len(x0), alpha=CFG.alpha, beta=CFG.beta, kappa=CFG.kappa,
                                     subtract=residual_x)
-    ukf = UnscentedKalmanFilter(dim_x=5, dim_z=1, dt=FAST_DT, hx=hx, fx=fx, points=points,
+    ukf = UnscentedKalmanFilter(dim_x=len(x0), dim_z=1, dt=FAST_DT, hx=hx, fx=fx, points=points,
                                 x_mean_fn=state_mean, residual_x=residual_x,
                                 state_add=state_add)
     ukf.x, ukf.P, ukf.Q, ukf.R = np.array(x0, float), np.array(p0, float), q, r
@@ -177,8 +177,8 @@ def _turn(seed, duration_s=5.0, v=0.2, w=0.6):
 def test_double_ukf_is_close_to_but_not_the_same_as_filterpy_on_the_nonlinear_model():
     """On the real motion model the carried points are not a fresh Cholesky draw, so the
     double UKF differs from filterpy's redraw-every-step UKF -- but only slightly."""
-    x0 = np.array([0.0, 0.0, 0.3, 0.2, 0.6])
-    p0 = np.diag([1e-4, 1e-4, 1e-3, 1e-2, 1e-2])
+    x0 = np.array([0.0, 0.0, 0.3, 0.2, 0.6, 0.0])
+    p0 = np.diag([1e-4, 1e-4, 1e-3, 1e-2, 1e-2, 2.5e-5])
     ukf = DoubleUkf(CFG, x0=x0, p0=p0)
     ref = _filterpy_ukf(motion, yaw_rate_measurement, x0, p0, None,
                         np.array([[CFG.gyro_noise_std ** 2]]))
@@ -213,16 +213,16 @@ def test_heading_mean_and_residual_wrap_across_pi():
     assert state_add(sig[0], np.array([0, 0, 0.02, 0, 0]))[TH] == pytest.approx(-math.pi + 0.01)
     # Merwe points around pi - 0.001 straddle the cut; their mean is still pi - 0.001
     pts = sigma_points(CFG)
-    x = np.array([0.0, 0.0, math.pi - 0.001, 0.1, 0.0])
-    s = pts.sigma_points(x, np.diag([1e-4, 1e-4, 1e-2, 1e-4, 1e-4]))
+    x = np.array([0.0, 0.0, math.pi - 0.001, 0.1, 0.0, 0.0])
+    s = pts.sigma_points(x, np.diag([1e-4, 1e-4, 1e-2, 1e-4, 1e-4, 1e-6]))
     assert np.any(s[:, TH] < 0) and np.all(np.abs(s[:, TH]) <= math.pi)
     assert state_mean(s, pts.Wm)[TH] == pytest.approx(math.pi - 0.001, abs=1e-9)
-    assert abs(np.dot(pts.Wm, s[:, TH]) - (math.pi - 0.001)) > 1.0   # a plain mean fails
+    assert abs(np.dot(pts.Wm, s[:, TH]) - (math.pi - 0.001)) > 0.1   # a plain mean fails
 
 
 def _run_turn(th0, v=0.2, w=0.5, duration_s=3.0):
-    ukf = DoubleUkf(CFG, x0=[0.0, 0.0, th0, v, w])
-    truth = np.array([0.0, 0.0, th0, v, w])
+    ukf = DoubleUkf(CFG, x0=[0.0, 0.0, th0, v, w, 0.0])
+    truth = np.array([0.0, 0.0, th0, v, w, 0.0])
     est, tru = [ukf.x.copy()], [truth.copy()]
     for _ in range(int(round(duration_s * CFG.slow_rate_hz))):
         for _ in range(K):
@@ -244,7 +244,7 @@ def test_turning_through_pi_keeps_heading_wrapped_and_position_continuous():
     assert np.allclose(est[:, :2], tru[:, :2], atol=3e-5)
     step = np.hypot(*np.diff(est[:, :2], axis=0).T)
     assert np.all(step <= 0.2 * FAST_DT * 1.01)                         # no jump
-    assert np.allclose(est[:, V:], [0.2, 0.5], atol=1e-6)
+    assert np.allclose(est[:, V:W + 1], [0.2, 0.5], atol=1e-6)
     assert is_spd(ukf.P) and ukf.health.resets == 0
     # the same turn half a turn earlier never crosses: the crossing run is its rotation by pi
     ref, _, _ = _run_turn(th0 - math.pi)
@@ -356,7 +356,7 @@ def test_covariance_stays_symmetric_positive_definite_over_10k_random_steps():
 
 
 def _bad_matrix():
-    p = np.diag([1e-4, 1e-4, 1e-4, 1e-2, -1e-2])
+    p = np.diag([1e-4, 1e-4, 1e-4, 1e-2, -1e-2, 1e-6])
     assert np.linalg.eigvalsh(p)[0] < 0
     return p
 

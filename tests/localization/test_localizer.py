@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from robovac_localization.localizer import ESTIMATORS, Localizer, MeasurementSync, Sample
-from robovac_localization.models import TH, V, X, Y, LocalizationConfig
+from robovac_localization.models import DIM_X, TH, V, X, Y, LocalizationConfig
 
 CFG = LocalizationConfig()
 
@@ -133,7 +133,7 @@ def test_double_localizer_ends_within_2_cm_on_a_straight_drive():
     assert loc.filter.health.slow_steps == (len(samples) - 1) // CFG.fast_steps_per_slow
     assert loc.filter.health.resets == loc.filter.health.nan_dropped == 0
     p = loc.covariance
-    assert p.shape == (5, 5) and np.all(np.linalg.eigvalsh(p) > 0)
+    assert p.shape == (DIM_X, DIM_X) and np.all(np.linalg.eigvalsh(p) > 0)
 
 
 def test_double_localizer_through_the_sync_equals_feeding_in_order():
@@ -177,7 +177,7 @@ def test_every_estimator_runs_on_the_same_synthetic_drive(kind):
         loc.step(s)
         trace.append(np.array(loc.estimate, dtype=float).copy())
     trace = np.array(trace)
-    assert trace.shape == (len(samples), 5) and np.all(np.isfinite(trace))
+    assert trace.shape == (len(samples), DIM_X) and np.all(np.isfinite(trace))
     assert abs(trace[-1, X] - truth_x) < FINAL_X_TOL[kind], (kind, trace[-1])
     assert np.all(np.abs(trace[:, Y]) < 1e-6) and np.all(np.abs(trace[:, TH]) < 1e-6)
     # the estimate moved forward with the robot

@@ -48,9 +48,9 @@ def test_motion_wraps_heading():
 
 
 def test_measurement_functions():
-    x = np.array([1.0, 2.0, 0.3, 0.5, 0.2])
+    x = np.array([1.0, 2.0, 0.3, 0.5, 0.2, 0.01])
     assert np.array_equal(velocity_measurement(x), [0.5, 0.2])
-    assert np.array_equal(yaw_rate_measurement(x), [0.2])
+    assert np.allclose(yaw_rate_measurement(x), [0.21])     # omega plus the gyro bias
 
 
 # ----------------------------------------------------------------------------- wheels
@@ -166,7 +166,7 @@ def test_wheel_odometry_straight_line_and_bad_samples():
     odo = WheelOdometry(CFG)
     odo.update(0.0, 0.0, 0.0)
     odo.update(1.0, 10.0, 10.0)
-    assert np.allclose(odo.state, [10.0 * CFG.wheel_radius_m, 0, 0, 10.0 * CFG.wheel_radius_m, 0])
+    assert np.allclose(odo.state, [10.0 * CFG.wheel_radius_m, 0, 0, 10.0 * CFG.wheel_radius_m, 0, 0])
     before = odo.state.copy()
     odo.update(math.nan, 20.0, 20.0)           # non-finite: ignored
     odo.update(2.0, math.inf, 20.0)

@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter, unscented_transform
 
-from .models import (DIM_X, LocalizationConfig, fast_process_noise, motion, process_noise,
+from .models import (DIM_X, LocalizationConfig, fast_process_noise, initial_covariance,
+                     motion, process_noise,
                      residual_x, state_add, state_mean, velocity_measurement, wheel_noise,
                      yaw_rate_measurement)
 
@@ -38,16 +39,16 @@ class FilterHealth:
     counts: dict = field(default_factory=dict)
 
 
-def sigma_points(config: LocalizationConfig) -> MerweScaledSigmaPoints:
-    return MerweScaledSigmaPoints(DIM_X, alpha=config.alpha, beta=config.beta,
+def sigma_points(config: LocalizationConfig, dim_x: int = DIM_X) -> MerweScaledSigmaPoints:
+    return MerweScaledSigmaPoints(dim_x, alpha=config.alpha, beta=config.beta,
                                   kappa=config.kappa, subtract=residual_x)
 
 
-def make_ukf(config: LocalizationConfig, dim_z: int, hx, dt: float, fx=motion
-             ) -> UnscentedKalmanFilter:
+def make_ukf(config: LocalizationConfig, dim_z: int, hx, dt: float, fx=motion,
+             dim_x: int = DIM_X) -> UnscentedKalmanFilter:
     """A filterpy UKF over the robot state with angle-safe mean, residual and add."""
-    return UnscentedKalmanFilter(dim_x=DIM_X, dim_z=dim_z, dt=dt, hx=hx, fx=fx,
-                                 points=sigma_points(config), x_mean_fn=state_mean,
+    return UnscentedKalmanFilter(dim_x=dim_x, dim_z=dim_z, dt=dt, hx=hx, fx=fx,
+                                 points=sigma_points(config, dim_x), x_mean_fn=state_mean,
                                  residual_x=residual_x, state_add=state_add)
 
 
@@ -72,13 +73,14 @@ class DoubleUkf:
         self.config = config
         self.fast_dt = 1.0 / config.fast_rate_hz
         self.slow_dt = 1.0 / config.slow_rate_hz
-        self.fast = make_ukf(config, 1, fast_hx, self.fast_dt, fx)
-        self.slow = make_ukf(config, 2, slow_hx, self.slow_dt, fx)
+        dim = DIM_X if x0 is None else len(x0)     # tests may run smaller linear models
+        self.fast = make_ukf(config, 1, fast_hx, self.fast_dt, fx, dim)
+        self.slow = make_ukf(config, 2, slow_hx, self.slow_dt, fx, dim)
         self.fast_r = fast_r if fast_r is not None else np.array([[config.gyro_noise_std ** 2]])
         self.fast_q, self.slow_r = fast_q, slow_r
         self.fx = fx
         self.x = np.zeros(DIM_X) if x0 is None else np.array(x0, dtype=float)
-        self.P = np.diag([1e-6, 1e-6, 1e-6, 1e-4, 1e-4]) if p0 is None else np.array(p0, float)
+        self.P = initial_covariance(config) if p0 is None else np.array(p0, float)
         self.health = FilterHealth()
         self._good = (self.x.copy(), self.P.copy())
         self._draw()
@@ -181,7 +183,7 @@ class FastOnlyUkf:
     def __init__(self, config: LocalizationConfig):
         self.config = config
         self.ukf = make_ukf(config, 1, yaw_rate_measurement, 1.0 / config.fast_rate_hz)
-        self.ukf.P = np.diag([1e-6, 1e-6, 1e-6, 1e-4, 1e-4])
+        self.ukf.P = initial_covariance(config)
         self.ukf.R = np.array([[config.gyro_noise_std ** 2]])
 
     def step(self, dt: float, accel_x: float, gyro_z: float) -> None:
@@ -200,12 +202,24 @@ class SlowOnlyUkf:
     def __init__(self, config: LocalizationConfig):
         self.config = config
         self.ukf = make_ukf(config, 2, velocity_measurement, 1.0 / config.slow_rate_hz)
-        self.ukf.P = np.diag([1e-6, 1e-6, 1e-6, 1e-4, 1e-4])
+        self.ukf.P = initial_covariance(config)
+        self._good = self.ukf.P.copy()
 
     def step(self, dt: float, v_wheel: float, w_wheel: float) -> None:
-        self.ukf.Q = process_noise(self.config, dt) * (dt * self.config.fast_rate_hz)
-        self.ukf.predict(dt)
-        self.ukf.update(np.array([v_wheel, w_wheel]), R=wheel_noise(self.config, dt))
+        """Predict 0.25 s at constant velocity, correct with the wheels. Heading is never
+        observed, so its variance only grows; if the covariance breaks down the filter
+        restarts from its last good covariance (the baseline must not crash a run)."""
+        self.ukf.Q = process_noise(self.config, dt)
+        try:
+            self.ukf.predict(dt)
+            self.ukf.update(np.array([v_wheel, w_wheel]), R=wheel_noise(self.config, dt))
+            self.ukf.P = 0.5 * (self.ukf.P + self.ukf.P.T)
+            if is_spd(self.ukf.P):
+                self._good = self.ukf.P.copy()
+            else:
+                self.ukf.P = self._good.copy()
+        except np.linalg.LinAlgError:
+            self.ukf.P = self._good.copy()
 
     @property
     def x(self):

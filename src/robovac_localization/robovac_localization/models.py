@@ -1,6 +1,10 @@
 """Process and measurement models of the seed's double UKF (section 3.2.1).
 
-State x = [x, y, theta, v, omega] in the odom frame (REP-103). Everything here is
+State x = [x, y, theta, v, omega, b_g] in the odom frame (REP-103): the seed's five
+states plus the gyro's bias. The start-up calibration removes the turn-on bias, but
+the bias keeps walking (the benchmark measured the heading of a bias-blind filter
+drifting by tens of degrees in minutes); with b_g in the state the wheels' yaw rate
+makes it observable, exactly so whenever the robot stands still. Everything here is
 pure numpy: the filters in double_ukf.py hand these functions to filterpy.
 """
 from __future__ import annotations
@@ -10,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-X, Y, TH, V, W = range(5)
-DIM_X = 5
+X, Y, TH, V, W, BG = range(6)
+DIM_X = 6
 
 
 class LocalizationConfigError(ValueError):
@@ -38,8 +42,11 @@ class LocalizationConfig:
     process_yaw_accel_std: float = 2.0  # rad/s^2: how fast omega may change
     process_pose_std: float = 0.002     # m and rad per fast step: slip, unmodelled motion
     wheel_speed_noise_std: float = 0.02  # m/s per wheel, beyond the tick quantization
+    gyro_bias_walk: float = 5e-4        # rad/s/sqrt(s): how fast the gyro bias wanders
+    gyro_bias_init_std: float = 0.005   # rad/s: bias left after the start-up calibration
     mahalanobis_gate: float = 0.0       # reject innovations beyond this (0: off)
-    alpha: float = 0.1                  # Merwe scaled sigma points
+    alpha: float = 1.0                  # Merwe scaled sigma points (lambda = 0: no
+                                        # negative centre weight, which broke P at 0.1)
     beta: float = 2.0
     kappa: float = 0.0
 
@@ -47,7 +54,7 @@ class LocalizationConfig:
         positives = ('fast_rate_hz', 'slow_rate_hz', 'wheel_base_m', 'wheel_radius_m',
                      'accel_noise_std', 'gyro_noise_std', 'process_accel_std',
                      'process_yaw_accel_std', 'process_pose_std', 'wheel_speed_noise_std',
-                     'alpha')
+                     'gyro_bias_walk', 'gyro_bias_init_std', 'alpha')
         for name in positives:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -73,7 +80,8 @@ class LocalizationConfig:
 
 
 def wrap(angle):
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+    """Angle in (-pi, pi], the range atan2 (and so state_mean) returns."""
+    return np.pi - (np.pi - np.asarray(angle)) % (2.0 * np.pi)
 
 
 def motion(x: np.ndarray, dt: float, accel_x: float = 0.0) -> np.ndarray:
@@ -115,10 +123,16 @@ def state_add(x: np.ndarray, dx: np.ndarray) -> np.ndarray:
     return out
 
 
+def initial_covariance(config: LocalizationConfig) -> np.ndarray:
+    """Docked at the odom origin, standing still, with the calibration's residual bias."""
+    return np.diag([1e-6, 1e-6, 1e-6, 1e-4, 1e-4, config.gyro_bias_init_std ** 2])
+
+
 def process_noise(config: LocalizationConfig, dt: float) -> np.ndarray:
     """Q for one step of dt: white acceleration on v and omega (random walk), a small
-    floor on the pose for slip."""
+    floor on the pose for slip, the gyro bias's random walk."""
     q = np.zeros((DIM_X, DIM_X))
+    q[BG, BG] = config.gyro_bias_walk ** 2 * dt
     q[X, X] = q[Y, Y] = config.process_pose_std ** 2
     q[TH, TH] = (config.process_pose_std / 2.0) ** 2
     q[V, V] = (config.process_accel_std * dt) ** 2
@@ -127,8 +141,8 @@ def process_noise(config: LocalizationConfig, dt: float) -> np.ndarray:
 
 
 def yaw_rate_measurement(x: np.ndarray) -> np.ndarray:
-    """Eq 3.22: the gyro measures omega."""
-    return np.array([x[W]])
+    """Eq 3.22: the gyro measures omega, offset by its bias."""
+    return np.array([x[W] + x[BG]])
 
 
 def fast_process_noise(config: LocalizationConfig, dt: float) -> np.ndarray:

@@ -46,6 +46,8 @@ ukf:
     process_yaw_accel_std: 2.0    # rad/s^2
     process_pose_std: 0.002       # m per fast step
     wheel_speed_noise_std: 0.02   # m/s
+    gyro_bias_walk: 0.0005        # rad/s/sqrt(s): the bias state's random walk
+    gyro_bias_init_std: 0.005     # rad/s left after the start-up calibration
     mahalanobis_gate: 0.0         # 0: off
 
 evaluator:
