@@ -16,7 +16,7 @@ setup(
     ],
     # ROS 2 itself (rclpy, the message packages) is deliberately absent: on a real
     # install it comes from apt, in the venv from requirements-ros.txt.
-    install_requires=['numpy', 'scipy'],
+    install_requires=['numpy', 'scipy', 'PyYAML', 'Pillow'],
     zip_safe=True,
     maintainer='robovac developers',
     maintainer_email='robovac-dev@example.com',
@@ -24,7 +24,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            
+            'occupancy_grid = robovac_mapping.occupancy_grid_node:main',
+            'robovac-map-image = robovac_mapping.map_image:main',
         ],
     },
 )

@@ -1,0 +1,49 @@
+"""ROS messages <-> the mapping core's numbers (no node logic here)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from nav_msgs.msg import OccupancyGrid
+
+
+def stamp_s(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def time_msg(t: float) -> Time:
+    sec = math.floor(t)
+    return Time(sec=sec, nanosec=round((t - sec) * 1e9) % 1_000_000_000)
+
+
+def pose_of(odometry) -> tuple[float, float, float]:
+    """(x, y, yaw) of a nav_msgs/Odometry in its frame (planar: yaw from the quaternion)."""
+    p, q = odometry.pose.pose.position, odometry.pose.pose.orientation
+    yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    return float(p.x), float(p.y), yaw
+
+
+def sensor_name(frame_id: str, prefix: str) -> str:
+    """'sonar_left' -> 'left' (frames as in interfaces.md); '' if the frame is foreign."""
+    return frame_id[len(prefix):] if frame_id.startswith(prefix) else ''
+
+
+def occupancy_grid_msg(values: np.ndarray, resolution: float, origin_xy, t: float,
+                       frame_id: str = 'odom') -> OccupancyGrid:
+    """int8 [row = y, col = x] -> nav_msgs/OccupancyGrid (row-major, origin lower left)."""
+    msg = OccupancyGrid()
+    msg.header.stamp = time_msg(t)
+    msg.header.frame_id = frame_id
+    msg.info.map_load_time = msg.header.stamp
+    msg.info.resolution = float(resolution)
+    msg.info.height, msg.info.width = (int(n) for n in values.shape)
+    msg.info.origin.position.x = float(origin_xy[0])
+    msg.info.origin.position.y = float(origin_xy[1])
+    msg.info.origin.orientation.w = 1.0
+    msg.data = np.ascontiguousarray(values, dtype=np.int8).ravel().tolist()
+    return msg
+
+
+def occupancy_grid_values(msg: OccupancyGrid) -> np.ndarray:
+    return np.asarray(msg.data, dtype=np.int8).reshape(msg.info.height, msg.info.width)

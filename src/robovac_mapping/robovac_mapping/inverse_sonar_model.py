@@ -1,0 +1,265 @@
+"""Inverse sensor model of the HC-SR04 sonar: what one reading says about each grid cell.
+
+Seed section 3.2.2, "Measurement model". A sonar reports only the range z to the
+nearest echo anywhere in its 30 degree cone, so a reading says: the cells of the cone
+nearer than z are free, *some* cell on the arc at range z is occupied, and nothing is
+known behind it. This module turns one reading into h(m_i, x_t, z_t), the log-odds
+each cell receives in the update of eq 3.46 (log_odds_grid.py applies it).
+
+* Along the axis, eq 3.47: p_LOW up to z - d1, a linear rise to p_HIGH across
+  z +- d1 (the range noise), p_HIGH up to z + d2 (the obstacle's thickness), a linear
+  fall back to the prior p0 across z + d2 .. z + d3, p0 (no information) beyond.
+  The printed equation has three typos, corrected here so that it is continuous and
+  agrees with the seed's own text: the first case is d <= z - d1 (not z + d1), the
+  rise is (d - z + d1) / (2 d1), and the fall is (d - z - d2) / (d3 - d2).
+* Across the cone, eqs 3.49-3.51: the confidence is weighted by a Gaussian of the
+  angle theta off the axis, because echoes off the axis are the least reliable. Eq
+  3.50 is printed with (1 - theta) for theta > 0, which would put the peak at 1 rad,
+  outside a 0.26 rad half cone, and make the weight jump at theta = 0; it is read as
+  the symmetric Gaussian of |theta|. The pdf's 1/(sigma sqrt(2 pi)) is dropped so the
+  weight is 1 on the axis: with it s_theta p exceeds 1 for any sigma < 0.4 rad and
+  the log of eq 3.51 is undefined (it would only rescale l_occ and l_free anyway).
+  The weight scales the *information* in p, p - p0, i.e. eq 3.51 is
+  h = logit(p0 + s_theta (p - p0)). Read literally (logit(s_theta p)), every cell
+  behind the obstacle (p = p0) and every arc cell at the cone's rim (s -> 0) would
+  receive strong free evidence, contradicting "no information" in the seed's text.
+  Outside the cone s = 0: no information.
+* No echo (range = +inf per REP-117, or >= max range): nothing reflected within the
+  cone, but a wall met at a grazing angle reflects the pulse away and returns
+  nothing either, so only weak free evidence (``no_echo_weight``) out to
+  ``no_echo_range_m``.
+* "Recurrent consensus" (the seed keeps the probabilistic map so that cells are
+  decided by consensus over many readings): raw eqs 3.47-3.51 mark the *whole* arc
+  occupied, although the echo came from one place on it. When a wall is seen
+  obliquely the echo comes from the cone's rim, where the angle weight is smallest,
+  and the raw model paints a phantom arc across free floor where it is largest.
+  With ``consensus`` on and the map's current probabilities given, the arc's
+  occupied log-odds mass (the sum of its positive h - l0) is shared out in
+  proportion to eqs 3.47-3.51's weight times the odds p / (1 - p) that each arc
+  cell is still occupied: cells other readings have already seen through get almost
+  nothing, cells the map believes occupied or knows nothing about take the echo.
+  Odds, not p: p saturates (0.03 .. 0.97 between the clamps, a contrast of 30),
+  the odds span 1000. The total mass is exactly what eqs 3.47-3.51 give, no cell
+  is capped (the grid's l_max bounds every cell anyway), and on a map that knows
+  nothing (all p0), or one that is uniform along the arc, it equals the raw model.
+  The free part of the reading is left as eqs 3.47-3.51 give it. In the synthetic
+  4 m room of tests/mapping/test_synthetic_room.py the raw model leaves ~1150
+  phantom obstacle cells on the floor, consensus none, both finding the walls.
+
+Pure numpy: no ROS. Poses are the sonar's (x, y, yaw) in the odom frame.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import expit, logit
+
+from robovac_mapping.errors import MappingError
+
+_P_EPS = 1e-9          # keeps the odds of a cell finite
+
+
+@dataclass(frozen=True)
+class SonarModelConfig:
+    """Parameters of eqs 3.47-3.51 for the HC-SR04. Metres, radians, log-odds.
+
+    l_occ and l_free are the log-odds of the seed's p_HIGH and p_LOW; prior_prob is
+    p0, the prior p(m_i) of eq 3.37 (it must equal the grid's, see log_odds_grid.py).
+    """
+
+    fov_rad: float = 0.5236          # total cone angle, as in sensor_msgs/Range (30 deg)
+    min_range_m: float = 0.02        # closer targets read as min range (HC-SR04)
+    max_range_m: float = 4.0         # a reading >= this is "no echo"
+    d1_m: float = 0.05               # half width of the rise: one 5 cm cell, and 2 sigma
+    #                                  of the range noise (3 mm + 1 % of range) at 2.3 m
+    d2_m: float = 0.10               # occupied out to z + d2: an obstacle's thickness
+    d3_m: float = 0.15               # back to the prior at z + d3
+    l_occ: float = 0.85              # log-odds of p_HIGH = 0.70
+    l_free: float = -0.4             # log-odds of p_LOW = 0.40: weaker than l_occ, since a
+    #                                  cone sweeps free evidence over walls at its rim
+    prior_prob: float = 0.5          # p0: no information
+    angle_sigma_rad: float = 0.2     # eq 3.50's sigma: the rim (15 deg) keeps 43 %
+    no_echo_range_m: float = 1.5     # a missing echo clears this far ...
+    no_echo_weight: float = 0.2      # ... with this fraction of the free evidence (0: off)
+    consensus: bool = True           # share the arc's occupied evidence by the map's belief
+
+    def __post_init__(self):
+        for name in ('fov_rad', 'max_range_m', 'd1_m', 'd2_m', 'd3_m', 'angle_sigma_rad'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise MappingError(f'{name} must be finite and > 0, got {value!r}')
+        if not self.fov_rad < math.pi:
+            raise MappingError(f'fov_rad must be < pi, got {self.fov_rad}')
+        if not (math.isfinite(self.min_range_m) and 0.0 <= self.min_range_m < self.max_range_m):
+            raise MappingError(
+                f'need 0 <= min_range_m < max_range_m, got {self.min_range_m}, {self.max_range_m}')
+        if not self.d1_m <= self.d2_m <= self.d3_m:
+            raise MappingError(f'need d1_m <= d2_m <= d3_m (eq 3.47), got '
+                               f'{self.d1_m}, {self.d2_m}, {self.d3_m}')
+        if not 0.0 < self.prior_prob < 1.0:
+            raise MappingError(f'prior_prob must be in (0, 1), got {self.prior_prob}')
+        l0 = float(logit(self.prior_prob))
+        if not (math.isfinite(self.l_occ) and self.l_occ > l0):
+            raise MappingError(f'l_occ must be finite and above the prior log-odds {l0:g}, '
+                               f'got {self.l_occ}')
+        if not (math.isfinite(self.l_free) and self.l_free < l0):
+            raise MappingError(f'l_free must be finite and below the prior log-odds {l0:g}, '
+                               f'got {self.l_free}')
+        if not (math.isfinite(self.no_echo_range_m) and 0.0 <= self.no_echo_range_m
+                <= self.max_range_m):
+            raise MappingError(f'no_echo_range_m must be in [0, max_range_m], '
+                               f'got {self.no_echo_range_m}')
+        if not 0.0 <= self.no_echo_weight <= 1.0:
+            raise MappingError(f'no_echo_weight must be in [0, 1], got {self.no_echo_weight}')
+        if not isinstance(self.consensus, bool):
+            raise MappingError(f'consensus must be a bool, got {self.consensus!r}')
+
+
+def wrap_angle(angle):
+    """Angle(s) in (-pi, pi]."""
+    return np.pi - (np.pi - np.asarray(angle, dtype=float)) % (2.0 * np.pi)
+
+
+class SonarInverseModel:
+    """Eqs 3.47-3.51 (plus consensus) for one sonar; stateless, so one serves all three."""
+
+    def __init__(self, config: SonarModelConfig | None = None):
+        config = SonarModelConfig() if config is None else config
+        if not isinstance(config, SonarModelConfig):
+            raise MappingError(f'config must be a SonarModelConfig, got {type(config).__name__}')
+        self.config = config
+        self.p0 = float(config.prior_prob)
+        self.l0 = float(logit(self.p0))
+        self.p_high = float(expit(config.l_occ))
+        self.p_low = float(expit(config.l_free))
+        self.half_fov = config.fov_rad / 2.0
+
+    # ------------------------------------------------------------------ the reading
+
+    def classify(self, z: float) -> tuple[bool, float]:
+        """(echo?, range to use). +inf or >= max range: no echo. -inf (REP-117: too
+        close) or below min range: an echo at min range, the safe reading."""
+        z = float(z)
+        if math.isnan(z):
+            raise MappingError('sonar range z is NaN')
+        if z >= self.config.max_range_m:
+            return False, math.inf
+        return True, max(z, self.config.min_range_m)
+
+    def reach(self, z: float) -> float:
+        """Distance from the sonar beyond which the reading carries no information."""
+        echo, z = self.classify(z)
+        if echo:
+            return z + self.config.d3_m
+        return self.config.no_echo_range_m if self.config.no_echo_weight > 0.0 else 0.0
+
+    # ------------------------------------------------------------------ eq 3.47
+
+    def range_probability(self, r, z: float) -> np.ndarray:
+        """p(m_i) of eq 3.47 at distance(s) r from the sonar, on the axis."""
+        c = self.config
+        r = np.asarray(r, dtype=float)
+        echo, z = self.classify(z)
+        if not echo:
+            # No echo: a fraction of the free evidence, out to no_echo_range_m.
+            weak_free = self.p0 + c.no_echo_weight * (self.p_low - self.p0)
+            return np.where(r <= c.no_echo_range_m, weak_free, self.p0)
+        # Eq 3.47 is piecewise linear in p: interpolate between its breakpoints.
+        knots = np.array([z - c.d1_m, z + c.d1_m, z + c.d2_m, z + c.d3_m])
+        knots[1:] = np.maximum(knots[1:], knots[:-1] + 1e-12)   # d1 == d2 or d2 == d3
+        return np.interp(r, knots, [self.p_low, self.p_high, self.p_high, self.p0],
+                         left=self.p_low, right=self.p0)
+
+    def range_profile(self, r, z: float) -> np.ndarray:
+        """Eq 3.47 as log-odds along the axis: l_free up to z - d1, a rise across
+        z +- d1 (linear in probability, as printed), l_occ up to z + d2, a fall across
+        z + d2 .. z + d3 back to the prior's log-odds (0 for p0 = 0.5), the prior beyond.
+        """
+        return logit(self.range_probability(r, z))
+
+    # ------------------------------------------------------------------ eqs 3.49-3.50
+
+    def angle_weight(self, phi) -> np.ndarray:
+        """s_theta of eq 3.50: exp(-phi^2 / (2 sigma^2)) inside the cone, 0 outside."""
+        phi = np.asarray(phi, dtype=float)
+        s = np.exp(-0.5 * (phi / self.config.angle_sigma_rad) ** 2)
+        return np.where(np.abs(phi) <= self.half_fov, s, 0.0)
+
+    # ------------------------------------------------------------------ eq 3.51 per cell
+
+    def increments(self, cell_centres_xy, sensor_pose, z: float,
+                   occupancy_prob=None) -> np.ndarray:
+        """h(m_i, x_t, z_t) of eq 3.51 for each cell centre (array (..., 2), odom frame).
+
+        Returns log-odds of shape (...); cells the reading says nothing about get the
+        prior's log-odds l0, so eq 3.46's h - l0 leaves them unchanged. With
+        ``consensus`` on and ``occupancy_prob`` (the map's p at the same cells) given,
+        the arc's occupied evidence is shared out by belief (module docstring);
+        otherwise this is exactly eqs 3.47-3.51.
+        """
+        centres = np.asarray(cell_centres_xy, dtype=float)
+        if centres.shape[-1:] != (2,):
+            raise MappingError(f'cell_centres_xy must have shape (..., 2), got {centres.shape}')
+        x, y, yaw = _pose(sensor_pose)
+        cos, sin = math.cos(yaw), math.sin(yaw)
+        dx = centres[..., 0] - x
+        dy = centres[..., 1] - y
+        ahead = cos * dx + sin * dy                 # cell centres in the sonar's frame
+        left = cos * dy - sin * dx
+        r = np.hypot(ahead, left)
+        phi = np.arctan2(left, ahead)
+        s = self.angle_weight(phi)
+        p = self.range_probability(r, z)
+        h = logit(self.p0 + s * (p - self.p0))
+        if self.config.consensus and occupancy_prob is not None and self.classify(z)[0]:
+            prob = np.asarray(occupancy_prob, dtype=float)
+            if prob.shape != h.shape:
+                raise MappingError(f'occupancy_prob has shape {prob.shape}, '
+                                   f'the cells {h.shape}')
+            h = self._consensus(h, prob)
+        return h
+
+    def _consensus(self, h: np.ndarray, prob: np.ndarray) -> np.ndarray:
+        """Share the arc's occupied log-odds mass by eq 3.47-3.51's weight times the odds
+        p / (1 - p) that each arc cell is still occupied; the mass is kept exactly."""
+        evidence = h - self.l0
+        arc = evidence > 0.0
+        if not np.any(arc):
+            return h
+        raw = evidence[arc]
+        p = np.clip(prob[arc], _P_EPS, 1.0 - _P_EPS)
+        weights = raw * (p / (1.0 - p))
+        out = h.copy()
+        out[arc] = self.l0 + raw.sum() * weights / weights.sum()
+        return out
+
+    # ------------------------------------------------------------------ the local window
+
+    def footprint_bbox(self, sensor_pose, z: float):
+        """(xmin, ymin, xmax, ymax) of the cone out to :meth:`reach`, or None when the
+        reading carries no information. The grid updates only the cells in this box."""
+        reach = self.reach(z)
+        if reach <= 0.0:
+            return None
+        x, y, yaw = _pose(sensor_pose)
+        angles = [yaw - self.half_fov, yaw + self.half_fov]
+        # The circle's extreme points (0, 90, 180, 270 deg) that lie inside the sector.
+        for k in range(4):
+            a = k * math.pi / 2.0
+            if abs(float(wrap_angle(a - yaw))) <= self.half_fov:
+                angles.append(a)
+        xs = [x] + [x + reach * math.cos(a) for a in angles]
+        ys = [y] + [y + reach * math.sin(a) for a in angles]
+        return min(xs), min(ys), max(xs), max(ys)
+
+
+def _pose(pose):
+    try:
+        x, y, yaw = (float(v) for v in pose)
+    except (TypeError, ValueError) as exc:
+        raise MappingError(f'sensor_pose must be (x, y, yaw), got {pose!r}') from exc
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(yaw)):
+        raise MappingError(f'sensor_pose must be finite, got {pose!r}')
+    return x, y, yaw

@@ -1,0 +1,140 @@
+"""The mapping pipeline without ROS: poses, sonar and cliff readings in; the log-odds
+map (seed section 3.2.2) and the coverage map out. The occupancy_grid node and the
+mapping benchmark both run this one class.
+
+Poses are the localization's estimate in the odom frame (the seed maps with known
+poses, no SLAM). A sonar reading is placed with the mount of its sensor; a cliff
+reading longer than ``drop_threshold_m`` on ``cliff_confirm_readings`` readings in a
+row marks the floor ahead of that wheel as a drop (a single reading may be the IR
+sensor's dropout, which the simulator models as the real ones have it).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .coverage_map import CoverageMap
+from .errors import MappingError
+from .inverse_sonar_model import SonarInverseModel, SonarModelConfig
+from .log_odds_grid import GridConfig, LogOddsGrid
+from .map_io import load_map, save_map
+
+
+def _default_sonars() -> dict:
+    # HC-SR04 at the front rim, 0.15 m from the centre, at +40 / 0 / -40 degrees
+    return {name: (0.15 * math.cos(math.radians(a)), 0.15 * math.sin(math.radians(a)),
+                   math.radians(a)) for name, a in (('left', 40.0), ('center', 0.0),
+                                                    ('right', -40.0))}
+
+
+@dataclass(frozen=True)
+class MapperConfig:
+    """Sensor mounts in base_link (x, y[, yaw]) and the cliff and brush geometry."""
+
+    sonar_mounts: dict = field(default_factory=_default_sonars)
+    cliff_mounts: dict = field(default_factory=lambda: {'left': (0.11, 0.1175),
+                                                        'right': (0.11, -0.1175)})
+    drop_threshold_m: float = 0.06      # floor at 0.03 m; longer (or +inf) is a drop
+    cliff_confirm_readings: int = 2     # readings in a row before a drop is marked
+    drop_radius_m: float = 0.05         # marked around the sensor's footprint
+    brush_width_m: float = 0.24
+    brush_depth_m: float = 0.04
+    grid: GridConfig = field(default_factory=GridConfig)
+    sonar: SonarModelConfig = field(default_factory=SonarModelConfig)
+
+    def __post_init__(self):
+        for name in ('drop_threshold_m', 'drop_radius_m', 'brush_width_m', 'brush_depth_m'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise MappingError(f'{name} must be finite and >= 0, got {value!r}')
+        if int(self.cliff_confirm_readings) != self.cliff_confirm_readings or \
+                self.cliff_confirm_readings < 1:
+            raise MappingError('cliff_confirm_readings must be a whole number >= 1, got '
+                               f'{self.cliff_confirm_readings!r}')
+        for kind, mounts, size in (('sonar', self.sonar_mounts, 3),
+                                   ('cliff', self.cliff_mounts, 2)):
+            for name, mount in mounts.items():
+                if len(mount) != size or not all(math.isfinite(float(v)) for v in mount):
+                    raise MappingError(f'{kind} mount {name!r} must be {size} finite numbers, '
+                                       f'got {mount!r}')
+
+
+def compose(pose, mount) -> tuple:
+    """A mount (x, y[, yaw]) in base_link placed at a pose (x, y, yaw) in odom."""
+    x, y, yaw = pose
+    c, s = math.cos(yaw), math.sin(yaw)
+    mx, my = mount[0], mount[1]
+    myaw = mount[2] if len(mount) > 2 else 0.0
+    return x + c * mx - s * my, y + s * mx + c * my, yaw + myaw
+
+
+class OccupancyMapper:
+    def __init__(self, config: MapperConfig | None = None):
+        self.config = MapperConfig() if config is None else config
+        self.model = SonarInverseModel(self.config.sonar)
+        self.grid = LogOddsGrid(self.config.grid)
+        self.coverage = CoverageMap(self.grid)
+        self._cliff_run = {name: 0 for name in self.config.cliff_mounts}
+        self._last_pose = None
+        self.counts = {'sonar': 0, 'sonar_ignored': 0, 'drops': 0, 'bad_pose': 0}
+
+    def on_pose(self, pose, vacuum_on: bool) -> None:
+        """A new pose estimate; the brush sweeps from the last one while the vacuum runs."""
+        if not all(math.isfinite(v) for v in pose):
+            self.counts['bad_pose'] += 1
+            return
+        if vacuum_on and self._last_pose is not None:
+            self.coverage.sweep(self._last_pose, pose, self.config.brush_width_m,
+                                self.config.brush_depth_m)
+        self._last_pose = tuple(pose)
+
+    def on_sonar(self, name: str, range_m: float, pose) -> bool:
+        """Fuse one reading of sonar ``name`` taken at ``pose``; False if it was unusable."""
+        mount = self.config.sonar_mounts.get(name)
+        if mount is None or not all(math.isfinite(v) for v in pose) or math.isnan(range_m):
+            self.counts['sonar_ignored'] += 1
+            return False
+        self.grid.integrate_sonar(compose(pose, mount), float(range_m), self.model)
+        self.counts['sonar'] += 1
+        return True
+
+    def on_cliff(self, name: str, range_m: float, pose) -> bool:
+        """True when this reading confirmed a drop and marked it."""
+        mount = self.config.cliff_mounts.get(name)
+        if mount is None or not all(math.isfinite(v) for v in pose) or math.isnan(range_m):
+            return False
+        if range_m <= self.config.drop_threshold_m:
+            self._cliff_run[name] = 0
+            return False
+        self._cliff_run[name] += 1
+        if self._cliff_run[name] < self.config.cliff_confirm_readings:
+            return False
+        x, y, _ = compose(pose, mount)
+        self.grid.mark_drop(x, y, self.config.drop_radius_m)
+        self.counts['drops'] += 1
+        return True
+
+    # ------------------------------------------------------------------ output
+
+    def occupancy(self) -> np.ndarray:
+        return self.grid.to_occupancy()
+
+    def coverage_occupancy(self) -> np.ndarray:
+        return self.coverage.to_occupancy(self.grid.to_occupancy())
+
+    def save(self, stem) -> None:
+        """map_server files: <stem>.yaml/.pgm for the map, <stem>_coverage.* for coverage."""
+        origin = (*self.grid.origin, 0.0)
+        save_map(stem, self.occupancy(), self.grid.resolution, origin)
+        save_map(f'{stem}_coverage', self.coverage_occupancy(), self.grid.resolution, origin)
+
+    def load(self, yaml_path) -> None:
+        """Start from a saved map (its log-odds from the 0..100 values; coverage restarts)."""
+        occupancy, resolution, origin = load_map(yaml_path)
+        if abs(resolution - self.config.grid.resolution_m) > 1e-9:
+            raise MappingError(f'{yaml_path}: resolution {resolution} differs from the '
+                               f'configured {self.config.grid.resolution_m}')
+        self.grid = LogOddsGrid.from_occupancy(occupancy, resolution, origin, self.config.grid)
+        self.coverage = CoverageMap(self.grid)

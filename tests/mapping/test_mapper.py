@@ -1,0 +1,88 @@
+"""OccupancyMapper (the node's and the benchmark's pipeline) and the message
+conversions, without rclpy.init."""
+import math
+
+import numpy as np
+import pytest
+
+from robovac_mapping.errors import MappingError
+from robovac_mapping.log_odds_grid import OCCUPIED, UNKNOWN
+from robovac_mapping.mapper import MapperConfig, OccupancyMapper, compose
+
+
+def _at(m, occupancy, x, y):
+    ix, iy = m.grid.world_to_cell(x, y)
+    return occupancy[iy, ix]
+
+
+def test_compose_places_a_mount_at_a_pose():
+    x, y, yaw = compose((1.0, 2.0, math.pi / 2), (0.15, 0.0, math.radians(40)))
+    assert (x, y) == pytest.approx((1.0, 2.15)) and yaw == pytest.approx(math.pi / 2 + 0.6981, 1e-3)
+
+
+def test_a_drop_needs_two_readings_in_a_row_and_stays():
+    m = OccupancyMapper()
+    pose = (0.0, 0.0, 0.0)
+    assert not m.on_cliff('left', math.inf, pose)        # one dropout is not a drop
+    assert not m.on_cliff('left', 0.03, pose)            # the floor again: run restarts
+    assert not m.on_cliff('left', math.inf, pose)
+    assert m.on_cliff('left', math.inf, pose)
+    assert _at(m, m.occupancy(), 0.11, 0.1175) == OCCUPIED
+    for _ in range(50):                                  # sonar free evidence cannot clear it
+        m.on_sonar('center', 2.0, (-0.3, 0.1175, 0.0))
+    assert _at(m, m.occupancy(), 0.11, 0.1175) == OCCUPIED
+
+
+def test_unknown_sensors_and_bad_values_are_ignored_and_counted():
+    m = OccupancyMapper()
+    before = m.occupancy().copy()
+    assert not m.on_sonar('rear', 1.0, (0.0, 0.0, 0.0))
+    assert not m.on_sonar('center', math.nan, (0.0, 0.0, 0.0))
+    assert not m.on_sonar('center', 1.0, (math.nan, 0.0, 0.0))
+    m.on_pose((math.inf, 0.0, 0.0), True)
+    assert np.array_equal(m.occupancy(), before)
+    assert m.counts['sonar_ignored'] == 3 and m.counts['bad_pose'] == 1
+
+
+def test_a_wall_ahead_is_mapped_and_the_brush_sweeps_only_with_the_vacuum_on():
+    m = OccupancyMapper()
+    for k in range(30):
+        m.on_pose((0.02 * k, 0.0, 0.0), vacuum_on=k >= 15)
+        m.on_sonar('center', 1.5 - 0.02 * k, (0.02 * k, 0.0, 0.0))
+    occ = m.occupancy()
+    assert _at(m, occ, 1.66, 0.0) == OCCUPIED              # sonar at x + 0.15 sees 1.5 m
+    assert 0 <= _at(m, occ, 0.9, 0.0) <= 25               # free in front of the wall
+    cov = m.coverage_occupancy()
+    assert _at(m, cov, 0.45, 0.0) == 100 and _at(m, cov, 0.1, 0.0) != 100
+
+
+def test_save_and_load_keep_the_map(tmp_path):
+    m = OccupancyMapper()
+    for k in range(20):
+        m.on_sonar('center', 1.0, (0.0, 0.01 * k, 0.0))
+    m.save(tmp_path / 'map')
+    assert (tmp_path / 'map.yaml').exists() and (tmp_path / 'map_coverage.pgm').exists()
+    again = OccupancyMapper()
+    again.load(tmp_path / 'map.yaml')
+    a, b = m.occupancy(), again.occupancy()
+    assert a.shape == b.shape and np.array_equal(a == UNKNOWN, b == UNKNOWN)
+    # a 0..100 file keeps p to 1 %: only a cell rounded onto a threshold changes class
+    assert np.count_nonzero(a != b) <= 0.01 * np.count_nonzero(a != UNKNOWN)
+
+
+def test_bad_configuration_names_the_fault():
+    with pytest.raises(MappingError, match='cliff_confirm_readings'):
+        MapperConfig(cliff_confirm_readings=0)
+    with pytest.raises(MappingError, match="sonar mount 'left'"):
+        MapperConfig(sonar_mounts={'left': (0.1, math.nan, 0.0)})
+
+
+def test_occupancy_grid_message_round_trip():
+    conversions = pytest.importorskip('robovac_mapping.conversions')
+    values = np.arange(-1, 101, dtype=np.int8)[:96].reshape(8, 12)
+    msg = conversions.occupancy_grid_msg(values, 0.05, (-1.0, 2.0), 12.5)
+    assert (msg.info.width, msg.info.height) == (12, 8) and msg.header.frame_id == 'odom'
+    assert msg.info.origin.position.x == -1.0 and msg.header.stamp.sec == 12
+    assert np.array_equal(conversions.occupancy_grid_values(msg), values)
+    assert conversions.sensor_name('sonar_left', 'sonar_') == 'left'
+    assert conversions.sensor_name('base_link', 'sonar_') == ''
