@@ -1,0 +1,175 @@
+"""From an A* cell path to waypoints the position controller can follow.
+
+An 8-connected path zig-zags in 45 degree steps; the robot drives straight lines
+between waypoints, so the path is first shortened by line of sight ("string pulling"):
+a run of cells is replaced by the straight segment between its ends whenever that
+segment crosses no impassable cell. The segment is traced as a supercover (every cell
+it touches, both neighbours where it passes exactly through a grid corner), so a
+shortcut never grazes an obstacle the 8-connected search itself would not have let
+the robot cut. A shortcut may also not cross a cell dearer than the dearest cell of
+the stretch it replaces: A* went round an unknown patch or along a wall's soft cost
+for a reason, and pulling the string must not undo that. Finally ``densify`` places
+waypoints at most ``spacing_m`` apart for a controller that advances waypoint by
+waypoint.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from .config_space import GridGeometry, PlanningConfigError, check_cost_grid
+
+
+def segment_cells(a, b) -> list[tuple[int, int]]:
+    """Cells (iy, ix) touched by the segment between the centres of cells a and b, in
+    order from a to b (a supercover: both side cells where it crosses a grid corner)."""
+    y, x = int(a[0]), int(a[1])
+    y1, x1 = int(b[0]), int(b[1])
+    ny, nx = abs(y1 - y), abs(x1 - x)
+    sy = 1 if y1 > y else -1
+    sx = 1 if x1 > x else -1
+    cells = [(y, x)]
+    iy = ix = 0
+    while iy < ny or ix < nx:
+        # the ix-th vertical grid line is crossed at t = (0.5 + ix) / nx, the iy-th
+        # horizontal one at (0.5 + iy) / ny: compare without dividing
+        if ix == nx:
+            d = 1
+        elif iy == ny:
+            d = -1
+        else:
+            d = (1 + 2 * ix) * ny - (1 + 2 * iy) * nx
+        if d == 0:                              # exactly through a grid corner
+            cells.append((y + sy, x))
+            cells.append((y, x + sx))
+            y += sy
+            x += sx
+            iy += 1
+            ix += 1
+        elif d < 0:
+            x += sx
+            ix += 1
+        else:
+            y += sy
+            iy += 1
+        cells.append((y, x))
+    return cells
+
+
+def line_of_sight(cost_grid, a, b, max_cost: float = math.inf) -> bool:
+    """True when the segment between cell centres a and b touches only cells inside the
+    grid whose cost is finite and <= max_cost."""
+    cost = np.asarray(cost_grid)
+    h, w = cost.shape
+    for y, x in segment_cells(a, b):
+        if not (0 <= y < h and 0 <= x < w):
+            return False
+        c = cost[y, x]
+        if not (c <= max_cost and c < math.inf):
+            return False
+    return True
+
+
+def _check_path(path, shape) -> list[tuple[int, int]]:
+    cells = [(int(c[0]), int(c[1])) for c in path]
+    if not cells:
+        raise PlanningConfigError('path is empty')
+    for y, x in cells:
+        if not (0 <= y < shape[0] and 0 <= x < shape[1]):
+            raise PlanningConfigError(f'path cell {(y, x)} lies outside the {shape} grid')
+    return cells
+
+
+def shortcut(path, cost_grid, respect_cost: bool = True) -> list[tuple[int, int]]:
+    """The path's cells reduced to the corners of a line-of-sight-shortened path.
+
+    From each kept cell the next kept cell is the farthest one (found by doubling the
+    look-ahead, then bisecting) whose straight segment passes the line-of-sight test;
+    with ``respect_cost`` the test also bounds the cost of the crossed cells by the
+    dearest cell of the replaced stretch. Start and goal are always kept.
+    """
+    cost = check_cost_grid(cost_grid)
+    cells = _check_path(path, cost.shape)
+    n = len(cells)
+    if n <= 2:
+        return cells
+    along = np.array([cost[c] for c in cells])
+    if not np.isfinite(along).all():
+        raise PlanningConfigError('path crosses an impassable cell: nothing to smooth safely')
+    out = [cells[0]]
+    i = 0
+
+    def visible(j):
+        limit = along[i:j + 1].max() if respect_cost else math.inf
+        return line_of_sight(cost, cells[i], cells[j], limit)
+
+    while i < n - 1:
+        good = i + 1                    # the next cell is always reachable
+        step = 1
+        bad = None
+        while True:
+            j = min(good + step, n - 1)
+            if j == good:
+                break
+            if visible(j):
+                good = j
+                step *= 2
+                if good == n - 1:
+                    break
+            else:
+                bad = j
+                break
+        if bad is not None:             # bisect between the last visible and the first not
+            lo, hi = good, bad
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                if visible(mid):
+                    lo = mid
+                else:
+                    hi = mid
+            good = lo
+        out.append(cells[good])
+        i = good
+    return out
+
+
+def cells_to_points(path, geometry: GridGeometry) -> np.ndarray:
+    """Cell centres in the odom frame, shape (n, 2) as (x, y)."""
+    if not isinstance(geometry, GridGeometry):
+        raise PlanningConfigError(f'geometry must be a GridGeometry, got {type(geometry).__name__}')
+    return np.array([geometry.cell_to_world(int(c[0]), int(c[1])) for c in path],
+                    dtype=float).reshape(-1, 2)
+
+
+def densify(points, spacing_m: float) -> np.ndarray:
+    """Waypoints along the polyline at most ``spacing_m`` apart: every segment split into
+    equal pieces, so corners are kept exactly. Shape (m, 2)."""
+    if isinstance(spacing_m, bool) or not isinstance(spacing_m, (int, float)) \
+            or not math.isfinite(spacing_m) or spacing_m <= 0:
+        raise PlanningConfigError(f'spacing_m must be finite and > 0, got {spacing_m!r}')
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) == 0:
+        raise PlanningConfigError(f'points must have shape (n, 2), got {pts.shape}')
+    if not np.isfinite(pts).all():
+        raise PlanningConfigError('points hold NaN or inf')
+    out = [pts[0]]
+    for a, b in itertools.pairwise(pts):
+        length = float(np.hypot(*(b - a)))
+        if length == 0.0:
+            continue
+        pieces = max(1, math.ceil(length / spacing_m - 1e-9))
+        for k in range(1, pieces + 1):
+            out.append(a + (b - a) * (k / pieces))
+    return np.array(out)
+
+
+def smooth_path(path, cost_grid, geometry: GridGeometry, spacing_m: float | None = 0.25,
+                respect_cost: bool = True) -> np.ndarray:
+    """shortcut + cells_to_points + (optionally) densify: the waypoints (n, 2) in metres.
+    Default spacing 0.25 m, under the robot's diameter, so consecutive waypoints never
+    skip round a corner the shortened path does not."""
+    corners = shortcut(path, cost_grid, respect_cost)
+    points = cells_to_points(corners, geometry)
+    return points if spacing_m is None else densify(points, spacing_m)

@@ -1,0 +1,136 @@
+"""Path smoothing: line-of-sight shortcuts never cross an impassable (or, by default, a
+dearer) cell, keep start and goal, and densify places waypoints at most N m apart."""
+import itertools
+import math
+
+import numpy as np
+import pytest
+from robovac_planning.astar import astar
+from robovac_planning.config_space import (
+    OCCUPIED,
+    UNKNOWN,
+    GridGeometry,
+    PlanningConfigError,
+    inflate,
+)
+from robovac_planning.path_smoothing import (
+    cells_to_points,
+    densify,
+    line_of_sight,
+    segment_cells,
+    shortcut,
+    smooth_path,
+)
+
+
+def brute_force_touched(a, b, samples=20000):
+    """Cells whose closed square the centre-to-centre segment meets, by dense sampling
+    plus the corners it passes exactly through."""
+    t = np.linspace(0.0, 1.0, samples)
+    y = a[0] + 0.5 + t * (b[0] - a[0])
+    x = a[1] + 0.5 + t * (b[1] - a[1])
+    cells = set(zip(np.floor(y).astype(int), np.floor(x).astype(int)))
+    return cells
+
+
+def test_segment_cells_cover_every_cell_the_segment_crosses():
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        a = tuple(int(v) for v in rng.integers(0, 15, 2))
+        b = tuple(int(v) for v in rng.integers(0, 15, 2))
+        cells = segment_cells(a, b)
+        assert cells[0] == a and cells[-1] == b
+        assert brute_force_touched(a, b) <= set(cells)
+        for (y0, x0), (y1, x1) in itertools.pairwise(cells):
+            assert max(abs(y1 - y0), abs(x1 - x0)) <= 1
+    # exactly through a corner: both side cells are included
+    assert set(segment_cells((0, 0), (1, 1))) == {(0, 0), (0, 1), (1, 0), (1, 1)}
+    assert segment_cells((2, 2), (2, 5)) == [(2, 2), (2, 3), (2, 4), (2, 5)]
+
+
+def room_with_pillar():
+    occ = np.zeros((60, 80), dtype=np.int8)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = OCCUPIED
+    occ[20:40, 35:45] = OCCUPIED
+    return inflate(occ, GridGeometry(0.05))
+
+
+def test_shortcut_never_crosses_an_impassable_cell_and_shortens():
+    cs = room_with_pillar()
+    rng = np.random.default_rng(1)
+    free = np.argwhere(np.isfinite(cs.cost))
+    for _ in range(40):
+        s = tuple(int(v) for v in free[rng.integers(len(free))])
+        g = tuple(int(v) for v in free[rng.integers(len(free))])
+        path = astar(cs.cost, s, g).path
+        corners = shortcut(path, cs.cost)
+        assert corners[0] == s and corners[-1] == g
+        for a, b in itertools.pairwise(corners):
+            assert all(np.isfinite(cs.cost[c]) for c in segment_cells(a, b))
+        length = sum(math.dist(a, b) for a, b in itertools.pairwise(corners))
+        original = sum(math.dist(a, b) for a, b in itertools.pairwise(path))
+        assert length <= original + 1e-9
+    # across the open room the result is the straight line
+    s, g = (10, 10), (50, 70)
+    corners = shortcut(astar(cs.cost, (10, 10), (10, 70)).path, cs.cost)
+    assert corners == [(10, 10), (10, 70)]
+    # round the pillar: a few corners (the inflated corner is an arc), not the zig-zag
+    path = astar(cs.cost, (30, 10), (30, 70)).path
+    corners = shortcut(path, cs.cost)
+    assert 3 <= len(corners) <= 10 < len(path) / 5
+    assert line_of_sight(cs.cost, s, g) is False
+
+
+def test_shortcut_respects_the_cost_the_search_avoided():
+    occ = np.zeros((40, 60), dtype=np.int8)
+    occ[12:28, 20:40] = UNKNOWN                     # an unexplored patch in the way
+    cs = inflate(occ, GridGeometry(0.05))
+    path = astar(cs.cost, (20, 5), (20, 55)).path
+    assert all(cs.cost[c] < 3.0 for c in path)      # A* went round it
+    corners = shortcut(path, cs.cost)
+    assert len(corners) < 8
+    for a, b in itertools.pairwise(corners):
+        if max(abs(a[0] - b[0]), abs(a[1] - b[1])) > 1:  # a shortcut, not one of A*'s moves
+            assert all(cs.cost[c] < 3.0 for c in segment_cells(a, b))
+    # told to ignore cost, the string is pulled straight through
+    assert shortcut(path, cs.cost, respect_cost=False) == [(20, 5), (20, 55)]
+
+
+def test_densify_spacing_and_corners():
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.55]])
+    out = densify(pts, 0.25)
+    steps = np.hypot(*np.diff(out, axis=0).T)
+    assert steps.max() <= 0.25 + 1e-12
+    assert any(np.allclose(p, [1.0, 0.0]) for p in out)        # the corner is kept
+    assert np.allclose(out[0], pts[0]) and np.allclose(out[-1], pts[-1])
+    assert len(out) == 1 + 4 + 3
+    assert np.allclose(densify([[2.0, 3.0]], 0.1), [[2.0, 3.0]])
+    with pytest.raises(PlanningConfigError):
+        densify(pts, 0.0)
+    with pytest.raises(PlanningConfigError):
+        densify([[0.0, math.nan]], 0.1)
+
+
+def test_smooth_path_gives_metric_waypoints_on_the_cell_centres():
+    cs = room_with_pillar()
+    path = astar(cs.cost, (30, 10), (30, 70)).path
+    wps = smooth_path(path, cs.cost, cs.geometry, spacing_m=0.2)
+    assert np.allclose(wps[0], cs.geometry.cell_to_world(30, 10))
+    assert np.allclose(wps[-1], cs.geometry.cell_to_world(30, 70))
+    assert np.hypot(*np.diff(wps, axis=0).T).max() <= 0.2 + 1e-9
+    for x, y in wps:
+        assert np.isfinite(cs.cost[cs.geometry.world_to_cell(x, y)])
+    corners = smooth_path(path, cs.cost, cs.geometry, spacing_m=None)
+    assert np.allclose(corners, cells_to_points(shortcut(path, cs.cost), cs.geometry))
+
+
+def test_bad_paths_are_refused():
+    cost = np.ones((5, 5))
+    cost[2, 2] = np.inf
+    with pytest.raises(PlanningConfigError):
+        shortcut([], cost)
+    with pytest.raises(PlanningConfigError):
+        shortcut([(0, 0), (9, 9)], cost)
+    with pytest.raises(PlanningConfigError):
+        shortcut([(1, 1), (2, 2), (3, 3)], cost)
+    assert shortcut([(0, 0)], cost) == [(0, 0)]

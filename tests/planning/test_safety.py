@@ -1,0 +1,254 @@
+"""Safety layer: stops for a near obstacle (with braking distance), still allows turning
+and backing away, stops for a drop (allowing backing / turning away), stops on stale
+or missing sensors, turns NaN commands into a stop; the predictive footprint check."""
+import math
+
+import numpy as np
+import pytest
+from robovac_planning.config_space import (
+    OCCUPIED,
+    GridGeometry,
+    PlanningConfigError,
+    inflate,
+)
+from robovac_planning.safety import (
+    SafetyConfig,
+    SafetyDecision,
+    SafetyLayer,
+    SonarMount,
+    limit_command,
+    predict_footprint_collision,
+    sonar_speed_limit,
+    time_to_collision,
+)
+
+CFG = SafetyConfig()
+FLOOR = 0.03
+NOW = 100.0
+
+
+def layer(sonar=None, cliff=None, age=0.0):
+    """A SafetyLayer fed one reading per stream ``age`` seconds before NOW; sonars see
+    nothing (inf) and cliffs see the floor unless told otherwise."""
+    s = SafetyLayer()
+    sonar = {'left': math.inf, 'center': math.inf, 'right': math.inf, **(sonar or {})}
+    cliff = {'left': FLOOR, 'right': FLOOR, **(cliff or {})}
+    for name, r in sonar.items():
+        s.update_sonar(name, r, NOW - age)
+    for name, r in cliff.items():
+        s.update_cliff(name, r, NOW - age)
+    return s
+
+
+def rim_gap(sonar_range, mount=CFG.sonars['center']):
+    """Distance from the rim to an object on the centre sonar's axis."""
+    return mount.x + sonar_range - CFG.robot_radius_m
+
+
+def test_clear_sensors_pass_the_command_unchanged():
+    d = layer().filter(0.3, 0.5, NOW)
+    assert (d.v, d.omega, d.reasons) == (0.3, 0.5, ())
+    assert not d.stopped
+
+
+def test_stops_for_a_near_obstacle_and_takes_braking_into_account():
+    # object 1 cm in front of the rim: inside the stop distance -> no forward motion
+    r = CFG.robot_radius_m - CFG.sonars['center'].x + 0.01
+    d = layer({'center': r}).filter(0.3, 0.0, NOW)
+    assert d.v == 0.0 and 'obstacle:center' in d.reasons
+    # 6 cm: slow enough to stop 2 cm short (react + brake within the 4 cm left), but not 0
+    r = CFG.robot_radius_m - CFG.sonars['center'].x + 0.06
+    d = layer({'center': r}).filter(0.3, 0.0, NOW)
+    time_to_stop = CFG.control_period_s + CFG.approach_time_s
+    assert 0.0 < d.v < 0.3
+    assert d.v * time_to_stop <= rim_gap(r) - CFG.stop_distance_m + 1e-9
+    # a stale-ish reading (0.2 s old, still within the timeout) allows less
+    older = layer({'center': r}, age=0.2).filter(0.3, 0.0, NOW)
+    assert older.v < d.v
+    # a slow command that already stops in time is left alone
+    assert layer({'center': r}).filter(0.05, 0.0, NOW).v == 0.05
+    # far away: full speed
+    assert layer({'center': 1.0}).filter(0.3, 0.0, NOW).v == 0.3
+
+
+def test_side_sonar_obstacle_and_too_close_readings():
+    # an object at the minimum range of the left sonar: forward refused
+    d = layer({'left': 0.02}).filter(0.2, 0.0, NOW)
+    assert d.v == 0.0 and d.reasons == ('obstacle:left',)
+    # REP-117 -inf (closer than min range) and a NaN reading count as an object at min range
+    for bad in (-math.inf, math.nan, 0.0):
+        assert layer({'right': bad}).filter(0.2, 0.0, NOW).v == 0.0
+    # driving past a wall 5 cm to the side (the left cone's edge meets it at 0.145 m) is
+    # not refused, barely slowed (the echo might have come from the cone's front edge)
+    assert layer({'left': 0.145}).filter(0.3, 0.0, NOW).v > 0.9 * 0.3
+    assert layer({'left': 0.25}).filter(0.3, 0.0, NOW).v == 0.3
+
+
+def test_turning_and_backing_away_from_an_obstacle_are_allowed():
+    s = layer({'center': 0.02})
+    d = s.filter(0.0, 1.0, NOW)                  # turn on the spot
+    assert (d.v, d.omega) == (0.0, 1.0)
+    d = s.filter(-0.08, 0.0, NOW)                # back away
+    assert (d.v, d.omega) == (-0.08, 0.0)
+    d = s.filter(0.2, -0.7, NOW)                 # an arc into it: the turn survives
+    assert d.v == 0.0 and d.omega == -0.7
+    d = s.filter(-0.3, 0.0, NOW)                 # blind reverse is capped
+    assert d.v == -CFG.max_reverse_m_s and 'reverse_limit' in d.reasons
+
+
+@pytest.mark.parametrize('reading', [math.inf, 0.09, math.nan])
+def test_stops_for_a_drop_and_allows_backing_or_turning_away(reading):
+    s = layer(cliff={'left': reading})
+    d = s.filter(0.2, 0.0, NOW)
+    assert d.v == 0.0 and d.omega == 0.0 and 'drop:left' in d.reasons
+    # turning clockwise would swing the left sensor (and wheel) forward over the drop
+    d = s.filter(0.0, -1.0, NOW)
+    assert d.omega == 0.0
+    # counter-clockwise swings it back: allowed; so is backing away
+    assert s.filter(0.0, 1.0, NOW).omega == 1.0
+    assert s.filter(-0.1, 0.0, NOW).v == -0.1
+    # backing while turning clockwise: only as much turn as keeps the sensor moving back
+    d = s.filter(-0.05, -2.0, NOW)
+    left = CFG.cliffs['left']
+    assert d.v == -0.05 and d.v - d.omega * left.y <= 1e-12 and d.omega < 0.0
+    # fast reverse with a hard clockwise turn: capped, and the turn still keeps it back
+    d = s.filter(-0.3, -5.0, NOW)
+    assert d.v == -CFG.max_reverse_m_s and d.v - d.omega * left.y <= 1e-12
+    # both sensors over a drop (a stair edge straight ahead): only backing
+    both = layer(cliff={'left': reading, 'right': reading})
+    for v, w in ((0.0, 1.0), (0.0, -1.0), (0.1, 0.0)):
+        d = both.filter(v, w, NOW)
+        assert d.v == 0.0 and d.omega == 0.0
+    d = both.filter(-0.1, 0.0, NOW)
+    assert d.v == -0.1 and d.omega == 0.0
+
+
+def test_floor_within_the_threshold_is_not_a_drop():
+    for floor in (0.02, 0.03, 0.05, -math.inf):
+        assert layer(cliff={'left': floor, 'right': floor}).filter(0.2, 0.1, NOW).reasons == ()
+
+
+def test_stale_or_missing_sensors_stop_everything():
+    assert layer(age=0.4).filter(0.2, 0.3, NOW).reasons == ()
+    d = layer(age=0.6).filter(0.2, 0.3, NOW)
+    assert d.stopped and all(r.startswith('stale:') for r in d.reasons) and len(d.reasons) == 5
+    # one silent stream is enough
+    s = layer()
+    s.update_cliff('right', FLOOR, NOW - 2.0)
+    d = s.filter(-0.1, 1.0, NOW)
+    assert d.stopped and d.reasons == ('stale:cliff/right',)
+    # a stream never heard from
+    s = SafetyLayer()
+    for name in ('left', 'center', 'right'):
+        s.update_sonar(name, 1.0, NOW)
+    s.update_cliff('left', FLOOR, NOW)
+    d = s.filter(0.1, 0.0, NOW)
+    assert d.stopped and d.reasons == ('stale:cliff/right',)
+    # a stamp far in the future (a clock jump) is not trusted either
+    assert layer(age=-5.0).filter(0.1, 0.0, NOW).stopped
+
+
+@pytest.mark.parametrize('v,w', [(math.nan, 0.0), (0.1, math.nan), (math.inf, 0.0),
+                                 (0.0, -math.inf), ('fast', 0.0), (None, 0.0)])
+def test_nan_or_inf_command_is_a_stop(v, w):
+    d = layer().filter(v, w, NOW)
+    assert d == SafetyDecision(0.0, 0.0, ('invalid_command',))
+    assert layer().filter(0.1, 0.0, math.nan).stopped
+
+
+def test_limit_command_pure_function_and_speed_limit():
+    ranges = {'left': math.inf, 'center': 0.3, 'right': math.inf}
+    ages = {k: 0.0 for k in ranges}
+    cliffs = {'left': FLOOR, 'right': FLOOR}
+    cliff_ages = {'left': 0.0, 'right': 0.0}
+    d = limit_command(0.3, 0.0, ranges, ages, cliffs, cliff_ages)
+    limit = sonar_speed_limit(CFG.sonars['center'], 0.3, 0.0, CFG)
+    assert d.v == pytest.approx(min(0.3, limit))
+    assert sonar_speed_limit(CFG.sonars['center'], math.inf, 0.0, CFG) == math.inf
+    assert sonar_speed_limit(CFG.sonars['center'], 4.5, 0.0, CFG) == math.inf
+    # a sonar looking backward never limits forward motion
+    rear = SonarMount(-0.15, 0.0, math.pi)
+    assert sonar_speed_limit(rear, 0.02, 0.0, CFG) == math.inf
+    with pytest.raises(PlanningConfigError):
+        SafetyConfig(stop_distance_m=0.005)
+    with pytest.raises(PlanningConfigError):
+        SafetyConfig(sensor_timeout_s=0.0)
+    with pytest.raises(PlanningConfigError):
+        layer().update_sonar('rear', 1.0, NOW)
+
+
+def drive_at_wall(delay_cycles, v_request=0.3, wall_x=1.0):
+    """Drive at a wall with the layer in the loop: the centre sonar reads the wall every
+    cycle (20 Hz), the decision acts ``delay_cycles`` after the cycle that made it,
+    through the motors' 0.1 s lag. Returns the rim's closest gap to the wall."""
+    x, v = 0.0, 0.0
+    s = SafetyLayer()
+    a = 1.0 - math.exp(-0.005 / 0.1)
+    t = 0.0
+    pending = [0.0] * (delay_cycles + 1)
+    closest = math.inf
+    for _ in range(400):                            # 20 s
+        reading = wall_x - (x + CFG.sonars['center'].x)
+        for name in ('left', 'center', 'right'):
+            s.update_sonar(name, reading if name == 'center' else math.inf, t)
+        for name in ('left', 'right'):
+            s.update_cliff(name, FLOOR, t)
+        t += 0.05
+        decision = s.filter(v_request, 0.0, t)     # the reading is one cycle old
+        cmd = pending[0]
+        for _ in range(10):
+            v += (cmd - v) * a
+            x += v * 0.005
+            closest = min(closest, wall_x - (x + CFG.robot_radius_m))
+        pending = pending[1:] + [decision.v]
+    return closest
+
+
+@pytest.mark.parametrize('delay_cycles', [0, 1])
+def test_robot_stops_at_least_1_cm_before_a_wall_in_closed_loop(delay_cycles):
+    """Full speed at a wall: the rim comes to rest >= 1 cm short (seed requirement), also
+    with an extra cycle of delay, and not absurdly far."""
+    gap = drive_at_wall(delay_cycles)
+    assert 0.01 <= gap <= 0.03
+
+
+def room(cells=60):
+    occ = np.zeros((cells, cells), dtype=np.int8)
+    occ[:, -3:] = OCCUPIED                           # a wall at x = 2.85 m
+    return inflate(occ, GridGeometry(0.05))
+
+
+def test_predictive_footprint_check():
+    cs = room()
+    wall = 2.85
+    # far from the wall: free for the whole second
+    assert predict_footprint_collision((1.0, 1.5, 0.0), 0.3, 0.0, cs) == 1.0
+    # contact (disc + 2 cm) about 0.5 s ahead: a reduced speed
+    x = wall - CFG.robot_radius_m - 0.02 - 0.3 * 0.5
+    t = time_to_collision((x, 1.5, 0.0), 0.3, 0.0, cs)
+    assert 0.4 <= t <= 0.6
+    scale = predict_footprint_collision((x, 1.5, 0.0), 0.3, 0.0, cs)
+    assert 0.0 < scale < 1.0
+    # contact within 0.25 s: stop
+    x = wall - CFG.robot_radius_m - 0.02 - 0.3 * 0.15
+    assert predict_footprint_collision((x, 1.5, 0.0), 0.3, 0.0, cs) == 0.0
+    # the same spot, driving away or along the wall, or turning: free
+    assert predict_footprint_collision((x, 1.5, math.pi), 0.3, 0.0, cs) == 1.0
+    assert predict_footprint_collision((x, 1.5, math.pi / 2), 0.3, 0.0, cs) == 1.0
+    assert predict_footprint_collision((x, 1.5, 0.0), 0.0, 1.0, cs) == 1.0
+    # an arc that curves away from the wall in time stays free; one into it does not
+    x = wall - CFG.robot_radius_m - 0.25
+    assert predict_footprint_collision((x, 1.5, 0.0), 0.3, 2.0, cs) == 1.0
+    assert predict_footprint_collision((x, 1.5, 0.0), 0.3, 0.0, cs) < 1.0
+    # already too close but backing out: allowed
+    x = wall - CFG.robot_radius_m - 0.005
+    assert predict_footprint_collision((x, 1.5, 0.0), -0.1, 0.0, cs) == 1.0
+    assert predict_footprint_collision((x, 1.5, 0.0), 0.1, 0.0, cs) == 0.0
+    # off the map: nothing known there
+    assert predict_footprint_collision((-5.0, -5.0, 0.0), 0.3, 0.0, cs) == 1.0
+    # NaN pose or speed: no motion is safe to predict
+    assert predict_footprint_collision((x, math.nan, 0.0), 0.1, 0.0, cs) == 0.0
+    with pytest.raises(PlanningConfigError):
+        predict_footprint_collision((1.0, 1.0, 0.0), 0.1, 0.0, cs, min_time_s=2.0)
+    with pytest.raises(PlanningConfigError):
+        time_to_collision((1.0, 1.0, 0.0), 0.1, 0.0, np.zeros((3, 3)))
