@@ -5,10 +5,14 @@ import numpy as np
 import pytest
 
 pytest.importorskip('rclpy')
-from sensor_msgs.msg import Imu, JointState  # noqa: E402
-
-from robovac_localization.conversions import (imu_sample, odometry_msg, stamp_s,  # noqa: E402
-                                              time_msg, wheel_sample)
+from robovac_localization.conversions import (
+    imu_sample,
+    odometry_msg,
+    stamp_s,
+    time_msg,
+    wheel_sample,
+)
+from sensor_msgs.msg import Imu, JointState
 
 
 def test_odometry_carries_state_and_the_planar_covariance():

@@ -5,24 +5,55 @@ drawn once per slow step and carried through the fast steps -- must equal a plai
 Kalman filter and filterpy's own UKF step for step. On the real (nonlinear) model it must
 stay close to filterpy without being identical (the carried points keep the shape the
 motion gave them). Then: heading wrap across +-pi, NaN/Inf and gate handling, covariance
-health and the reset to the last good state.
+health and the reset to the last good state; the consider (Schmidt) update that keeps the
+gyro from calibrating its own scale and the wheels' curvature; and what the two sensors
+calibrate in each other: gyro bias, gyro scale and wheel curvature on a stop-and-go
+drive, the bias alone at standstill.
+
+The wheels' second measurement is their cumulative heading (eq 3.27 integrated), so the
+helpers integrate the true w dt themselves and hand slow_step that heading, never a rate.
 """
+import copy
 import math
 
 import numpy as np
 import pytest
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
-
 from robovac_localization.double_ukf import DoubleUkf, is_spd, sigma_points
-from robovac_localization.models import (TH, V, W, X, Y, LocalizationConfig, fast_process_noise,
-                                         motion, residual_x, state_add, state_mean,
-                                         velocity_measurement, wheel_noise, wrap,
-                                         yaw_rate_measurement)
+from robovac_localization.models import (
+    BG,
+    D_W,
+    DIM_X,
+    KW,
+    S_WIN,
+    SG,
+    TH,
+    LocalizationConfig,
+    V,
+    W,
+    X,
+    Y,
+    fast_process_noise,
+    motion,
+    residual_x,
+    restart_window,
+    state_add,
+    state_mean,
+    wheel_measurement,
+    wheel_measurement_mean,
+    wheel_noise,
+    wheel_residual,
+    wrap,
+    yaw_rate_measurement,
+)
 
 CFG = LocalizationConfig()
 FAST_DT = 1.0 / CFG.fast_rate_hz
 SLOW_DT = 1.0 / CFG.slow_rate_hz
 K = CFG.fast_steps_per_slow
+LEAD_S = 0.5 * FAST_DT          # the lead slow_step hands the wheel model
+HELD = [SG, KW]                 # the states the gyro's update must not move
+FREE = [i for i in range(DIM_X) if i not in HELD]
 
 
 # ----------------------------------------------------------------------------- linear model
@@ -51,7 +82,8 @@ def lin_fast_hx(x):
     return H_FAST @ x
 
 
-def lin_slow_hx(x):
+def lin_slow_hx(x, **_):
+    """The slow filter calls its model with dt= and lead_s=; the linear one ignores them."""
     return H_SLOW @ x
 
 
@@ -86,9 +118,12 @@ class LinearProblem:
             self.steps.append((fast, z_slow))
 
     def double_ukf(self):
+        """The double UKF on the linear model: no window to restart, nothing held, a plain
+        mean and residual of the slow measurement."""
         return DoubleUkf(CFG, x0=self.x0, p0=self.p0, fx=lin_fx, fast_hx=lin_fast_hx,
-                         slow_hx=lin_slow_hx, fast_q=lambda cfg, dt: self.q,
-                         fast_r=self.r_fast, slow_r=lambda cfg, dt: self.r_slow)
+                         slow_hx=lin_slow_hx, fast_q=lambda cfg, dt, x=None: self.q,
+                         fast_r=self.r_fast, slow_r=lambda cfg, dt: self.r_slow,
+                         restart=None, consider=(), slow_z_mean=None, slow_residual=None)
 
 
 def _close(a, b, rel=1e-6):
@@ -139,12 +174,19 @@ def _filterpy_ukf(fx, hx, x0, p0, q, r):
     return ukf
 
 
-def _filterpy_slow_update(ukf, z, hx, r):
+def _filterpy_slow_update(ukf, z, hx, r, z_mean=None, residual_z=None, **hx_args):
     """The slow update as a second, sequential update after the fifth fast one. filterpy
     leaves sigmas_f at the fifth *prior*; a correct sequential update needs points of the
-    current (fast posterior) estimate, which is what the double UKF's carried points are."""
+    current (fast posterior) estimate, which is what the double UKF's carried points are.
+    The wheels' measurement has its own mean and residual (a heading): set for this update
+    only, the gyro's stay plain."""
     ukf.sigmas_f = ukf.points_fn.sigma_points(ukf.x, ukf.P)
-    ukf.update(np.asarray(z), R=r, hx=hx)
+    fast = ukf.z_mean, ukf.residual_z
+    ukf.z_mean, ukf.residual_z = z_mean, residual_z or np.subtract
+    try:
+        ukf.update(np.asarray(z), R=r, hx=hx, **hx_args)
+    finally:
+        ukf.z_mean, ukf.residual_z = fast
 
 
 def test_double_ukf_hands_over_exactly_like_filterpy_on_a_linear_model():
@@ -158,108 +200,175 @@ def test_double_ukf_hands_over_exactly_like_filterpy_on_a_linear_model():
             ref.update(np.array([z]))
             assert _close(ukf.x, ref.x) and _close(ukf.P, ref.P)
         ukf.slow_step(*z_slow, dt=SLOW_DT)
-        _filterpy_slow_update(ref, z_slow, lin_slow_hx, prob.r_slow)
+        _filterpy_slow_update(ref, z_slow, lin_slow_hx, prob.r_slow, dt=SLOW_DT, lead_s=LEAD_S)
         assert _close(ukf.x, ref.x), (ukf.x, ref.x)
         assert _close(ukf.P, ref.P), np.max(np.abs(ukf.P - ref.P))
 
 
-def _turn(seed, duration_s=5.0, v=0.2, w=0.6):
-    """Noisy IMU and wheel samples of a steady turn (plus a little speed change)."""
+def _turn(seed, th0=0.3, duration_s=5.0, v=0.2, w=0.6):
+    """Noisy IMU and wheel samples of a steady turn (plus a little speed change): per
+    window the wheels' mean speed and their heading th0 + w t (the integral of the true
+    rate, with noise of about the tick quantization's)."""
     rng = np.random.default_rng(seed)
     out = []
-    for k in range(int(round(duration_s * CFG.slow_rate_hz))):
+    heading = th0
+    for k in range(round(duration_s * CFG.slow_rate_hz)):
         fast = [(0.05 * math.sin(0.3 * k) + rng.normal(0.0, CFG.accel_noise_std),
                  w + rng.normal(0.0, CFG.gyro_noise_std)) for _ in range(K)]
-        out.append((fast, (v + rng.normal(0.0, 0.02), w + rng.normal(0.0, 0.05))))
+        heading += w * SLOW_DT
+        out.append((fast, (v + rng.normal(0.0, 0.02),
+                           float(wrap(heading + rng.normal(0.0, 0.01))))))
     return out
 
 
 def test_double_ukf_is_close_to_but_not_the_same_as_filterpy_on_the_nonlinear_model():
     """On the real motion model the carried points are not a fresh Cholesky draw, so the
-    double UKF differs from filterpy's redraw-every-step UKF -- but only slightly."""
-    x0 = np.array([0.0, 0.0, 0.3, 0.2, 0.6, 0.0])
-    p0 = np.diag([1e-4, 1e-4, 1e-3, 1e-2, 1e-2, 2.5e-5])
-    ukf = DoubleUkf(CFG, x0=x0, p0=p0)
+    double UKF differs from filterpy's redraw-every-step UKF -- but only slightly. Both do
+    the plain update here (nothing held) and both restart the wheels' window."""
+    x0 = np.zeros(DIM_X)
+    x0[TH], x0[V], x0[W] = 0.3, 0.2, 0.6
+    p0 = np.diag([1e-4, 1e-4, 1e-3, 1e-2, 1e-2, 2.5e-5, 4e-4, 2.5e-3, 1e-12, 1e-8])
+    ukf = DoubleUkf(CFG, x0=x0, p0=p0, consider=())
     ref = _filterpy_ukf(motion, yaw_rate_measurement, x0, p0, None,
                         np.array([[CFG.gyro_noise_std ** 2]]))
-    max_pos, max_th, max_any = 0.0, 0.0, 0.0
-    for fast, (v_w, w_w) in _turn(seed=3):
+    max_pos, max_th, max_cal, max_any, max_p = 0.0, 0.0, 0.0, 0.0, 0.0
+    for fast, (v_w, h_w) in _turn(seed=3):
         for a, g in fast:
             ukf.fast_step(FAST_DT, a, g)
-            ref.Q = fast_process_noise(CFG, FAST_DT)
+            # the double UKF's Q sees its predicted mean; filterpy's predicted mean has
+            # the v and omega of motion(x) exactly (both are linear in the points)
+            ref.Q = fast_process_noise(CFG, FAST_DT, motion(ref.x, FAST_DT, a))
             ref.predict(FAST_DT, accel_x=a)
             ref.update(np.array([g]))
-        ukf.slow_step(v_w, w_w)
-        _filterpy_slow_update(ref, [v_w, w_w], velocity_measurement, wheel_noise(CFG, SLOW_DT))
+        ukf.slow_step(v_w, h_w)
+        _filterpy_slow_update(ref, [v_w, h_w], wheel_measurement, wheel_noise(CFG, SLOW_DT),
+                              wheel_measurement_mean, wheel_residual, dt=SLOW_DT, lead_s=LEAD_S)
+        ref.x, ref.P = restart_window(ref.x, ref.P)
+        assert ukf.x[S_WIN] == 0.0 and ukf.P[S_WIN, S_WIN] == 1e-12
         d = residual_x(ukf.x, ref.x)
         max_pos = max(max_pos, float(np.hypot(d[X], d[Y])))
         max_th = max(max_th, abs(float(d[TH])))
+        max_cal = max(max_cal, float(np.max(np.abs(d[[BG, SG, KW, D_W]]))))
         max_any = max(max_any, float(np.max(np.abs(d))))
+        max_p = max(max_p, float(np.max(np.abs(ukf.P - ref.P) / np.sqrt(
+            np.outer(np.diag(ref.P), np.diag(ref.P))))))
     assert abs(wrap(ukf.x[TH] - (0.3 + 0.6 * 5.0))) < 0.1      # it did turn 3 rad
-    assert max_pos < 1e-3 and max_th < 1e-3, (max_pos, max_th)
+    assert abs(wrap(ref.x[TH] - (0.3 + 0.6 * 5.0))) < 0.1
+    # measured: 4e-5 m, 2e-5 rad, 2e-5 on the calibration states and 3 % on P (position
+    # and speed variances: the shape the carried points keep); the held (consider) update
+    # in the double UKF instead would be 2e-4 m, 7e-4 rad and 7e-4 off
+    assert max_pos < 2e-4 and max_th < 1e-4, (max_pos, max_th)
+    assert max_cal < 1e-4, max_cal                 # bias, scale, curvature, wheel heading
+    assert max_p < 0.1, max_p                      # P, relative to its standard deviations
     assert max_any > 1e-12          # not identical: the remap is not a redraw on this model
+
+
+def test_slow_step_hands_the_wheel_model_its_window_and_the_lead():
+    calls = []
+
+    def hx(x, **kwargs):
+        calls.append(kwargs)
+        return wheel_measurement(x, **kwargs)
+
+    ukf = DoubleUkf(CFG, slow_hx=hx)
+    for dt in (0.3, None):
+        for _ in range(K):
+            ukf.fast_step(FAST_DT, 0.0, 0.0)
+        calls.clear()
+        assert ukf.slow_step(0.0, 0.0, dt=dt)
+        assert len(calls) == 2 * DIM_X + 1             # once per carried point
+        assert all(c == {'dt': dt or SLOW_DT, 'lead_s': LEAD_S} for c in calls), calls[0]
 
 
 # ----------------------------------------------------------------------------- angle wrap
 
 def test_heading_mean_and_residual_wrap_across_pi():
-    sig = np.zeros((2, 5))
+    sig = np.zeros((2, DIM_X))
     sig[:, TH] = [math.pi - 0.01, -math.pi + 0.01]
     sig[:, X] = [1.0, 3.0]
     m = state_mean(sig, np.array([0.5, 0.5]))
     assert abs(wrap(m[TH] - math.pi)) < 1e-12 and m[X] == pytest.approx(2.0)
     assert residual_x(sig[0], sig[1])[TH] == pytest.approx(-0.02)
     assert residual_x(sig[1], sig[0])[TH] == pytest.approx(0.02)
-    assert state_add(sig[0], np.array([0, 0, 0.02, 0, 0]))[TH] == pytest.approx(-math.pi + 0.01)
+    dx = np.zeros(DIM_X)
+    dx[TH] = 0.02
+    assert state_add(sig[0], dx)[TH] == pytest.approx(-math.pi + 0.01)
     # Merwe points around pi - 0.001 straddle the cut; their mean is still pi - 0.001
     pts = sigma_points(CFG)
-    x = np.array([0.0, 0.0, math.pi - 0.001, 0.1, 0.0, 0.0])
-    s = pts.sigma_points(x, np.diag([1e-4, 1e-4, 1e-2, 1e-4, 1e-4, 1e-6]))
+    x = np.zeros(DIM_X)
+    x[TH], x[V] = math.pi - 0.001, 0.1
+    s = pts.sigma_points(x, np.diag([1e-4, 1e-4, 1e-2, 1e-4, 1e-4, 1e-6, 4e-4, 2.5e-3,
+                                     1e-12, 1e-8]))
     assert np.any(s[:, TH] < 0) and np.all(np.abs(s[:, TH]) <= math.pi)
     assert state_mean(s, pts.Wm)[TH] == pytest.approx(math.pi - 0.001, abs=1e-9)
     assert abs(np.dot(pts.Wm, s[:, TH]) - (math.pi - 0.001)) > 0.1   # a plain mean fails
 
 
 def _run_turn(th0, v=0.2, w=0.5, duration_s=3.0):
-    ukf = DoubleUkf(CFG, x0=[0.0, 0.0, th0, v, w, 0.0])
-    truth = np.array([0.0, 0.0, th0, v, w, 0.0])
+    """A steady turn the filter starts in, with perfect sensors. The truth advances by the
+    motion model; the wheels give its mean speed per window and the heading integrated from
+    th0 + w lead_s: the filter's heading (the rectangle rule on the last omega) trails a
+    turn's true heading by half a fast step of it, and slow_step's lead_s says so."""
+    x0 = np.zeros(DIM_X)
+    x0[TH], x0[V], x0[W] = th0, v, w
+    ukf = DoubleUkf(CFG, x0=x0)
+    truth = x0.copy()
+    heading = th0 + w * LEAD_S
     est, tru = [ukf.x.copy()], [truth.copy()]
-    for _ in range(int(round(duration_s * CFG.slow_rate_hz))):
+    for _ in range(round(duration_s * CFG.slow_rate_hz)):
         for _ in range(K):
             ukf.fast_step(FAST_DT, 0.0, w)
             truth = motion(truth, FAST_DT)
+            heading += w * FAST_DT
             est.append(ukf.x.copy())
             tru.append(truth.copy())
-        ukf.slow_step(v, w)
+        ukf.slow_step(v, float(wrap(heading)))
         est[-1] = ukf.x.copy()
     return np.array(est), np.array(tru), ukf
 
 
 def test_turning_through_pi_keeps_heading_wrapped_and_position_continuous():
+    """Perfect data: the estimate follows the truth through the cut. Not to 1e-6 any more:
+    the gyro reads (1 + s_g) omega, whose unscented mean carries cov(s_g, omega), so the
+    calibration states breathe a little even on perfect data (measured: 2e-4 rad, 9e-5 m,
+    2e-4 in v and omega over the 3 s)."""
     th0 = math.pi - 0.3
     est, tru, ukf = _run_turn(th0)
     assert np.any(est[:, TH] > 3.0) and np.any(est[:, TH] < -3.0)     # it crossed the cut
     assert np.all(est[:, TH] > -math.pi) and np.all(est[:, TH] <= math.pi)
-    assert np.all(np.abs(wrap(est[:, TH] - tru[:, TH])) < 1e-6)
-    assert np.allclose(est[:, :2], tru[:, :2], atol=3e-5)
+    assert np.all(np.abs(wrap(est[:, TH] - tru[:, TH])) < 1e-3)
+    assert np.allclose(est[:, :2], tru[:, :2], atol=5e-4)
     step = np.hypot(*np.diff(est[:, :2], axis=0).T)
     assert np.all(step <= 0.2 * FAST_DT * 1.01)                         # no jump
-    assert np.allclose(est[:, V:W + 1], [0.2, 0.5], atol=1e-6)
+    assert np.allclose(est[:, V:W + 1], [0.2, 0.5], atol=1e-3)
     assert is_spd(ukf.P) and ukf.health.resets == 0
     # the same turn half a turn earlier never crosses: the crossing run is its rotation by pi
     ref, _, _ = _run_turn(th0 - math.pi)
     assert np.all(np.abs(ref[:, TH]) < 3.0)
     assert np.allclose(est[:, :2], -ref[:, :2], atol=1e-7)
     assert np.all(np.abs(wrap(est[:, TH] - ref[:, TH] - math.pi)) < 1e-7)
+    assert np.allclose(est[:, [V, W, BG, SG, KW, S_WIN, D_W]],
+                       ref[:, [V, W, BG, SG, KW, S_WIN, D_W]], atol=1e-7)
 
 
 # ----------------------------------------------------------------------------- NaN and gate
 
+def _wheel_heading(ukf, w=0.1):
+    """The wheels' heading for the helpers' robot, which turns at w from the start: every
+    fast step here lasts FAST_DT (one dropped for a bad dt is no time), so it is w times
+    the time the filter has run."""
+    return float(wrap(w * FAST_DT * ukf.health.fast_steps))
+
+
 def _warm(ukf, n_slow=4, v=0.2, w=0.1):
+    """Drive the helpers' robot at v. A fresh filter sees it start from rest: the IMU
+    says it accelerates over the first window and the wheels give that window's mean
+    speed, v / 2 (a jump to v would be a 5-sigma surprise to the wheels' window mean)."""
     for _ in range(n_slow):
+        start = ukf.health.fast_steps == 0
         for _ in range(K):
-            ukf.fast_step(FAST_DT, 0.0, w)
-        ukf.slow_step(v, w)
+            ukf.fast_step(FAST_DT, v / SLOW_DT if start else 0.0, w)
+        ukf.slow_step(0.5 * v if start else v, _wheel_heading(ukf, w))
 
 
 @pytest.mark.parametrize('dt', [0.0, -0.05, math.nan, math.inf])
@@ -289,18 +398,26 @@ def test_non_finite_measurements_are_not_fused(bad):
     assert ukf.health.nan_dropped == 2 and ukf.P[W, W] > p_w
     for _ in range(K - 2):
         ukf.fast_step(FAST_DT, 0.0, 0.1)
-    # wheels
+    # wheels: nothing fused, and the window is not restarted (the next one spans both)
     x, p, slow = ukf.x.copy(), ukf.P.copy(), ukf.health.slow_steps
-    assert ukf.slow_step(bad, 0.1) is False
+    assert x[S_WIN] == pytest.approx(0.2 * K * FAST_DT, rel=0.1)
+    heading = _wheel_heading(ukf)
+    assert ukf.slow_step(bad, heading) is False
     assert ukf.slow_step(0.2, bad) is False
-    assert ukf.slow_step(0.2, 0.1, dt=0.0) is False
-    assert ukf.slow_step(0.2, 0.1, dt=-0.25) is False
-    assert ukf.slow_step(0.2, 0.1, dt=math.nan) is False
+    assert ukf.slow_step(0.2, heading, dt=0.0) is False
+    assert ukf.slow_step(0.2, heading, dt=-0.25) is False
+    assert ukf.slow_step(0.2, heading, dt=math.nan) is False
     assert ukf.health.nan_dropped == 7 and ukf.health.slow_steps == slow
     assert np.allclose(ukf.x, x) and np.allclose(ukf.P, p)
+    for _ in range(K):
+        ukf.fast_step(FAST_DT, 0.0, 0.1)
+    assert ukf.x[S_WIN] == pytest.approx(0.2 * 2 * K * FAST_DT, rel=0.1)
+    assert ukf.slow_step(0.2, _wheel_heading(ukf), dt=2 * SLOW_DT) is True
+    assert ukf.x[S_WIN] == 0.0
     _warm(ukf)
     assert np.all(np.isfinite(ukf.x)) and is_spd(ukf.P) and ukf.health.resets == 0
     assert abs(ukf.x[V] - 0.2) < 0.02 and abs(ukf.x[W] - 0.1) < 0.02
+    assert abs(wrap(ukf.x[TH] - _wheel_heading(ukf))) < 0.02
 
 
 def test_mahalanobis_gate_rejects_a_100_sigma_gyro_outlier():
@@ -320,14 +437,19 @@ def test_mahalanobis_gate_rejects_a_100_sigma_gyro_outlier():
     # the gated filter goes on normally
     for _ in range(K - 2):
         gated.fast_step(FAST_DT, 0.0, 0.1)
-    assert gated.slow_step(0.2, 0.1) is True
+    assert gated.slow_step(0.2, _wheel_heading(gated)) is True
     assert gated.health.gated == 1 and is_spd(gated.P)
-    # a wheel outlier is gated on the slow filter too
-    for _ in range(K):
-        gated.fast_step(FAST_DT, 0.0, 0.1)
-    x = gated.x.copy()
-    assert gated.slow_step(50.0, 0.1) is False
-    assert gated.health.gated == 2 and np.allclose(gated.x, x)
+    # a wheel outlier is gated on the slow filter too, in speed and in heading (a 1 rad
+    # slip); the window restarts all the same: the next one starts at this sample
+    keep = [i for i in range(DIM_X) if i != S_WIN]
+    for n, (v, dh) in enumerate([(50.0, 0.0), (0.2, 1.0)]):
+        for _ in range(K):
+            gated.fast_step(FAST_DT, 0.0, 0.1)
+        x = gated.x.copy()
+        assert x[S_WIN] > 0.02
+        assert gated.slow_step(v, _wheel_heading(gated) + dh) is False
+        assert gated.health.gated == 2 + n and np.allclose(gated.x[keep], x[keep])
+        assert gated.x[S_WIN] == 0.0
 
 
 # ----------------------------------------------------------------------------- covariance health
@@ -336,6 +458,7 @@ def test_covariance_stays_symmetric_positive_definite_over_10k_random_steps():
     rng = np.random.default_rng(11)
     ukf = DoubleUkf(CFG)
     v, w = 0.0, 0.0
+    heading, travelled, span = 0.0, 0.0, 0.0
     min_eig = math.inf
     for k in range(10_000):
         a = rng.normal(0.0, 0.3)
@@ -344,8 +467,13 @@ def test_covariance_stays_symmetric_positive_definite_over_10k_random_steps():
         dt = FAST_DT * rng.uniform(0.5, 1.5)
         ukf.fast_step(dt, a + rng.normal(0.0, CFG.accel_noise_std),
                       w + rng.normal(0.0, CFG.gyro_noise_std))
+        heading += w * dt
+        travelled += v * dt
+        span += dt
         if k % K == K - 1:
-            ukf.slow_step(v + rng.normal(0.0, 0.03), w + rng.normal(0.0, 0.1))
+            ukf.slow_step(travelled / span + rng.normal(0.0, 0.03),
+                          float(wrap(heading + rng.normal(0.0, 0.02))), dt=span)
+            travelled = span = 0.0
         p = ukf.P
         assert np.array_equal(p, p.T)
         min_eig = min(min_eig, float(np.linalg.eigvalsh(p)[0]))
@@ -353,10 +481,11 @@ def test_covariance_stays_symmetric_positive_definite_over_10k_random_steps():
         assert np.all(np.isfinite(ukf.x)) and -math.pi < ukf.x[TH] <= math.pi
     assert ukf.health.resets == 0 and ukf.health.fast_steps == 10_000
     assert ukf.health.slow_steps == 2_000
+    assert abs(wrap(ukf.x[TH] + ukf.x[D_W] - heading)) < 0.1     # it kept up with the wheels
 
 
 def _bad_matrix():
-    p = np.diag([1e-4, 1e-4, 1e-4, 1e-2, -1e-2, 1e-6])
+    p = np.diag([1e-4, 1e-4, 1e-4, 1e-2, -1e-2, 1e-6, 4e-4, 2.5e-3, 1e-12, 1e-8])
     assert np.linalg.eigvalsh(p)[0] < 0
     return p
 
@@ -368,19 +497,38 @@ def test_a_lost_covariance_in_the_slow_filter_resets_to_the_last_good_state():
         ukf.fast_step(FAST_DT, 0.0, 0.1)
     good_x, good_p = ukf.x.copy(), ukf.P.copy()
     ukf.P = _bad_matrix()
-    ukf.slow_step(0.2, 0.1)
+    ukf.slow_step(0.2, _wheel_heading(ukf))
     assert ukf.health.resets == 1
     assert ukf.health.last_reset.startswith('slow filter')
-    assert np.array_equal(ukf.x, good_x) and np.array_equal(ukf.P, good_p)
+    # the wheels' window (s_win) is left out: that it restarts is the test below
+    keep = [i for i in range(DIM_X) if i != S_WIN]
+    assert np.array_equal(ukf.x[keep], good_x[keep])
+    assert np.array_equal(ukf.P[np.ix_(keep, keep)], good_p[np.ix_(keep, keep)])
     _warm(ukf)                                  # and it runs on from there
     assert ukf.health.resets == 1 and is_spd(ukf.P) and np.all(np.isfinite(ukf.x))
+
+
+def test_a_reset_in_the_slow_filter_still_restarts_the_wheels_window():
+    ukf = DoubleUkf(CFG)
+    _warm(ukf)
+    for _ in range(K):
+        ukf.fast_step(FAST_DT, 0.0, 0.1)
+    ukf.P = _bad_matrix()
+    ukf.slow_step(0.2, _wheel_heading(ukf))
+    assert ukf.health.resets == 1
+    for _ in range(K):
+        ukf.fast_step(FAST_DT, 0.0, 0.1)
+    # measured: s_win is 0.1 m here (two windows) and the next step pulls v to 0.08 m/s
+    assert ukf.x[S_WIN] == pytest.approx(0.2 * SLOW_DT, rel=0.1)
+    ukf.slow_step(0.2, _wheel_heading(ukf))
+    assert abs(ukf.x[V] - 0.2) < 0.02
 
 
 def test_a_lost_covariance_in_the_fast_filter_resets_to_the_last_good_state():
     broken = {'on': False}
 
-    def q(cfg, dt):
-        return _bad_matrix() if broken['on'] else fast_process_noise(cfg, dt)
+    def q(cfg, dt, x=None):
+        return _bad_matrix() if broken['on'] else fast_process_noise(cfg, dt, x)
 
     ukf = DoubleUkf(CFG, fast_q=q)
     _warm(ukf)
@@ -401,3 +549,168 @@ def test_a_lost_covariance_in_the_fast_filter_resets_to_the_last_good_state():
     assert ukf.health.resets == 2 and ukf.health.last_reset.startswith('fast filter')
     assert np.array_equal(ukf.x, good_x) and np.array_equal(ukf.P, good_p)
     assert np.all(np.isfinite(ukf.points))
+
+
+# ----------------------------------------------------------------------------- consider update
+
+def test_the_gyro_update_holds_its_scale_and_the_wheel_curvature():
+    """The gyro cannot tell its scale from an unmodelled yaw acceleration, so its update
+    is a consider (Schmidt) update on s_g and k_w: their gain rows are zero, P follows the
+    Joseph form for that gain. Every other state and covariance is then exactly the plain
+    update's, the held block keeps its prior, and P = P_plain + D S D^T stays SPD. The
+    wheels' update is not held: it moves s_g and k_w through the cross-covariances with
+    omega (and the wheel heading) that the steps built.
+
+    The moment: the second gyro sample of a turn from a straight drive. omega's prior is
+    the first sample's, not yet correlated with s_g, so a plain update reads the yaw
+    acceleration as scale (it moves s_g by 0.002 here, a tenth of its prior sigma)."""
+    held = DoubleUkf(CFG)
+    _warm(held, v=0.2, w=0.0)                   # straight: the wheels' heading stays 0
+    rates = [0.5, 0.6, 0.6, 0.6, 0.6]           # then a turn, one window of it
+    held.fast_step(FAST_DT, 0.0, rates[0])
+    plain = copy.deepcopy(held)
+    plain.consider = ()
+    prior = held.x.copy(), held.P.copy()        # the motion leaves s_g and k_w as they are
+    assert held.fast_step(FAST_DT, 0.0, rates[1]) and plain.fast_step(FAST_DT, 0.0, rates[1])
+    assert held.x[HELD] == pytest.approx(prior[0][HELD], abs=1e-12)
+    assert abs(plain.x[SG] - prior[0][SG]) > 1e-3           # the plain update moves it
+    assert np.allclose(held.x[FREE], plain.x[FREE], rtol=0, atol=1e-12)
+    assert np.allclose(held.P[FREE], plain.P[FREE], rtol=0, atol=1e-15)
+    assert np.allclose(held.P[np.ix_(HELD, HELD)], prior[1][np.ix_(HELD, HELD)],
+                       rtol=1e-9, atol=1e-13)
+    assert plain.P[SG, SG] < 0.995 * prior[1][SG, SG]
+    assert is_spd(held.P)
+    assert np.linalg.eigvalsh(held.P - plain.P)[0] > -1e-15
+    # the rest of the window: still held; then the wheels move both
+    for rate in rates[2:]:
+        held.fast_step(FAST_DT, 0.0, rate)
+    assert held.x[HELD] == pytest.approx(prior[0][HELD], abs=1e-12)
+    before = held.x.copy()
+    assert held.slow_step(0.2, sum(rates) * FAST_DT)
+    assert np.all(np.abs(held.x[HELD] - before[HELD]) > 1e-4), held.x[HELD] - before[HELD]
+    corr = held.P / np.sqrt(np.outer(np.diag(held.P), np.diag(held.P)))
+    # measured: -0.73 and -0.095
+    assert abs(corr[SG, W]) > 0.1 and abs(corr[KW, W]) > 0.01, (corr[SG, W], corr[KW, W])
+    assert is_spd(held.P)
+
+
+# ----------------------------------------------------------------------------- calibration
+
+def _stop_and_go(v_max=0.25, w_max=1.2, ramp_s=0.3):
+    """Knots (t, v, w) of a piecewise-linear drive: stand, drive straight, stand, turn on
+    the spot (both directions, several angles), repeat, for about 120 s."""
+    knots = [(0.0, 0.0, 0.0)]
+
+    def to(duration, v, w):
+        knots.append((knots[-1][0] + duration, v, w))
+
+    turns = (math.pi / 2, -math.pi, math.pi / 3, -math.pi / 2, 2 * math.pi / 3, -math.pi / 3)
+    i = 0
+    while knots[-1][0] < 115.0:
+        to(2.0, 0.0, 0.0)                           # stand
+        to(0.5, v_max, 0.0)
+        to(3.0 + i % 3, v_max, 0.0)                 # drive straight
+        to(0.5, 0.0, 0.0)
+        to(1.0, 0.0, 0.0)
+        angle = turns[i % len(turns)]
+        w = math.copysign(w_max, angle)
+        to(ramp_s, 0.0, w)
+        to(abs(angle) / w_max - ramp_s, 0.0, w)     # turn on the spot
+        to(ramp_s, 0.0, 0.0)
+        i += 1
+    to(2.0, 0.0, 0.0)
+    return np.array(knots)
+
+
+def _calibration_run(bias=0.01, scale=0.02, curvature=0.02, seed=0):
+    """The stop-and-go drive through the double UKF: the gyro reads (1 + scale) w + bias
+    (sampled at its stamps, with its noise); the wheels are perfect but curve by
+    `curvature` rad per metre: their heading is the true one plus curvature * distance.
+    Returns the filter, the true final heading and the truth's trace per slow step."""
+    knots = _stop_and_go()
+    h = 1e-3                                        # the truth, finely integrated
+    t = np.arange(0.0, knots[-1, 0] + h / 2, h)
+    v = np.interp(t, knots[:, 0], knots[:, 1])
+    w = np.interp(t, knots[:, 0], knots[:, 2])
+    th = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * h)])
+    s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * h)])
+    rng = np.random.default_rng(seed)
+    ukf = DoubleUkf(CFG)
+    stride = round(FAST_DT / h)
+    gyro_heading, trace = 0.0, []
+    for k in range(1, round(knots[-1, 0] / FAST_DT) + 1):
+        i, i0 = k * stride, (k - 1) * stride
+        gyro = (1.0 + scale) * w[i] + bias + rng.normal(0.0, CFG.gyro_noise_std)
+        accel = (v[i] - v[i0]) / FAST_DT + rng.normal(0.0, CFG.accel_noise_std)
+        ukf.fast_step(FAST_DT, accel, gyro)
+        gyro_heading += gyro * FAST_DT
+        if k % K == 0:
+            j = (k - K) * stride
+            assert ukf.slow_step((s[i] - s[j]) / SLOW_DT, float(wrap(th[i] + curvature * s[i])))
+            trace.append((t[i], th[i], s[i], gyro_heading, *ukf.x))
+    return ukf, np.array(trace)
+
+
+def test_the_two_sensors_calibrate_gyro_bias_gyro_scale_and_wheel_curvature():
+    """Stop-and-go with on-the-spot turns both ways: standing still pins the bias, turns
+    on the spot (wheel heading good, no curvature) the gyro's scale, straight drives
+    (gyro good) the wheels' curvature. Over 12 noise seeds the final errors were at most
+    15 % (bias), 8 % (scale) and 30 % (curvature, low on every seed; the filter's own
+    sigma says 37 %: on a 4 s straight the bias's remaining 0.002 rad/s is 40 % of the
+    curvature's 0.02 rad, and the heading's R is the quantization's 0.019 rad); the final
+    heading error was at most 0.095 rad (0.13 during the run) against 1.1-1.2 rad for the
+    gyro alone and 0.27 rad for the wheels alone. Seed 0 ends 1 %, 8 % and 3 % off, and
+    0.014 rad. The tolerances (25 %, 15 %, 40 %, 3 sigma) hold for all 12 seeds."""
+    bias, scale, curvature = 0.01, 0.02, 0.02
+    ukf, trace = _calibration_run(bias, scale, curvature)
+    t, th, s, gyro_heading = trace[-1, :4]
+    x = trace[-1, 4:]
+    assert t > 115.0 and s > 10.0
+    assert np.all(np.abs(np.diff(trace[:, 2])) < 0.1)          # it stood, drove, turned
+    assert np.ptp(np.unwrap(trace[:, 1])) > 2 * math.pi / 3
+    sd = np.sqrt(np.diag(ukf.P))
+    for i, truth, tol in ((BG, bias, 0.25), (SG, scale, 0.15), (KW, curvature, 0.4)):
+        assert abs(x[i] - truth) < tol * truth, (i, x[i], sd[i])
+        assert abs(x[i] - truth) < 3.0 * sd[i], (i, x[i], sd[i])      # and it knows it
+    assert sd[SG] < 0.25 * CFG.gyro_scale_std and sd[KW] < 0.25 * CFG.wheel_curvature_std
+    # the heading: better than either sensor alone
+    err = abs(float(wrap(x[TH] - th)))
+    gyro_only = abs(float(wrap(gyro_heading - th)))
+    wheels_only = curvature * s
+    assert gyro_only > 1.0 and wheels_only > 0.2
+    assert err < 0.5 * min(gyro_only, wheels_only), (err, gyro_only, wheels_only)
+    heading_errors = np.abs(wrap(trace[:, 4 + TH] - trace[:, 1]))
+    assert np.max(heading_errors) < 0.2, np.max(heading_errors)
+    assert ukf.health.resets == ukf.health.gated == 0 and is_spd(ukf.P)
+
+
+def test_standing_still_the_wheels_pin_the_gyro_bias_within_seconds():
+    """Still, the wheels' heading does not move (d_w neither: no travel, no turn), so any
+    gyro rate is bias. Over 8 seeds the bias estimate reached 64-87 % of the truth after
+    5 s and 80-96 % after 10 s (the heading's R, 0.019 rad, sets the pace); seed 0 is at
+    86 % and 93 %."""
+    bias = 0.01
+    rng = np.random.default_rng(0)
+    ukf = DoubleUkf(CFG)
+    est, fast = {}, []
+    for k in range(1, round(10.0 / FAST_DT) + 1):
+        ukf.fast_step(FAST_DT, rng.normal(0.0, CFG.accel_noise_std),
+                      bias + rng.normal(0.0, CFG.gyro_noise_std))
+        fast.append(ukf.x.copy())
+        if k % K == 0:
+            assert ukf.slow_step(0.0, 0.0)
+            est[round(k * FAST_DT, 6)] = ukf.x.copy()
+    fast = np.array(fast)
+    # the heading never wanders far (measured at most 0.014 rad over 8 seeds), omega
+    # follows the gyro's noise (0.01) but its mean settles at zero (at most 0.0023)
+    assert np.max(np.abs(fast[:, TH])) < 0.03 and np.max(np.abs(fast[:, W])) < 0.06
+    assert abs(np.mean(fast[len(fast) // 2:, W])) < 0.004
+    assert est[1.0][BG] < 0.3 * bias                # it starts from the calibration's zero
+    assert abs(est[5.0][BG] - bias) < 0.4 * bias, est[5.0][BG]
+    assert abs(est[10.0][BG] - bias) < 0.25 * bias, est[10.0][BG]
+    assert abs(est[10.0][BG] - bias) < 3.0 * math.sqrt(ukf.P[BG, BG])
+    # standing still says nothing about the scale or the curvature: they stay put
+    assert abs(ukf.x[SG]) < 0.1 * CFG.gyro_scale_std
+    assert abs(ukf.x[KW]) < 0.1 * CFG.wheel_curvature_std
+    assert ukf.P[SG, SG] > 0.9 * CFG.gyro_scale_std ** 2
+    assert ukf.P[KW, KW] > 0.9 * CFG.wheel_curvature_std ** 2

@@ -4,9 +4,23 @@ import math
 
 import numpy as np
 import pytest
-
-from robovac_localization.localizer import ESTIMATORS, Localizer, MeasurementSync, Sample
-from robovac_localization.models import DIM_X, TH, V, X, Y, LocalizationConfig
+from robovac_localization.localizer import (
+    ESTIMATORS,
+    Localizer,
+    MeasurementSync,
+    Sample,
+)
+from robovac_localization.models import (
+    DIM_X,
+    SG,
+    TH,
+    LocalizationConfig,
+    V,
+    X,
+    Y,
+    wheel_heading,
+    wrap,
+)
 
 CFG = LocalizationConfig()
 
@@ -110,7 +124,7 @@ def synthetic_drive(duration_s=20.0, rate_hz=20.0):
     tick = 2 * math.pi / CFG.encoder_counts_per_rev
     dt = 1.0 / rate_hz
     samples, v_prev = [], 0.0
-    for k in range(int(round(duration_s * rate_hz)) + 1):
+    for k in range(round(duration_s * rate_hz) + 1):
         t = round(k * dt, 9)
         v, s = _trapezoid(t)
         accel = 0.0 if k == 0 else (v - v_prev) / dt
@@ -152,6 +166,107 @@ def test_double_localizer_through_the_sync_equals_feeding_in_order():
     assert np.array_equal(synced.estimate, direct.estimate)
 
 
+def synthetic_spin(gyro_scale=0.03, start=(3.0, -1.0), rate_hz=20.0):
+    """A spin on the spot: 0.5 s still, up to 1 rad/s over 0.5 s, 9 s at it, down over 0.5 s,
+    2 s still: 9.5 rad, through the +-pi cut and on. The gyro (sampled at the stamps) reads
+    (1 + gyro_scale) w; the encoders start at `start` (not zero) and are quantized to
+    2 pi / 20 like the straight drive's. Returns the samples and the true heading at each."""
+    tick = 2 * math.pi / CFG.encoder_counts_per_rev
+    dt = 1.0 / rate_hz
+
+    def rate(t):
+        return float(np.interp(t, [0.5, 1.0, 10.0, 10.5], [0.0, 1.0, 1.0, 0.0]))
+
+    samples, headings, heading = [], [], 0.0
+    fine = np.linspace(0.0, dt, 51)
+    for k in range(round(12.5 * rate_hz) + 1):
+        t = round(k * dt, 9)
+        if k:                                   # the true heading, finely integrated
+            heading += np.trapezoid([rate(t - dt + u) for u in fine], fine)
+        phi = heading * CFG.wheel_base_m / (2.0 * CFG.wheel_radius_m)      # eq 3.27
+        left = math.floor((start[0] - phi) / tick) * tick
+        right = math.floor((start[1] + phi) / tick) * tick
+        samples.append(Sample(t, (0.0, (1.0 + gyro_scale) * rate(t)), (left, right)))
+        headings.append(heading)
+    return samples, np.array(headings)
+
+
+def test_double_localizer_feeds_the_wheels_cumulative_heading_and_follows_it():
+    """The slow step gets wrap(the wheels' heading since the first sample), not a yaw
+    rate; with a gyro 3 % too fast the double estimate follows the wheels through 1.5
+    turns (measured: 0.007 rad at the end, 0.02 at worst, s_g 0.029) where the gyro alone
+    ends 0.29 rad off."""
+    samples, truth = synthetic_spin()
+    assert truth[-1] == pytest.approx(9.5, abs=1e-6)
+    loc, imu = Localizer(CFG, 'double'), Localizer(CFG, 'imu')
+    fed = []
+    slow_step = loc.filter.slow_step
+
+    def spy(v, heading, dt=None):
+        fed.append((loc.t, v, heading, dt))
+        return slow_step(v, heading, dt)
+
+    loc.filter.slow_step = spy
+    errors = []
+    for sample, heading in zip(samples, truth):
+        loc.step(sample)
+        imu.step(sample)
+        errors.append(abs(float(wrap(loc.estimate[TH] - heading))))
+    assert len(fed) == loc.filter.health.slow_steps == (len(samples) - 1) // CFG.fast_steps_per_slow
+    assert loc.filter.health.resets == loc.filter.health.gated == 0
+    # what slow_step received: the wheels' heading since the first sample, wrapped
+    index = {s.t: i for i, s in enumerate(samples)}
+    left0, right0 = samples[0].wheels
+    quantization = 2 * math.pi / CFG.encoder_counts_per_rev * CFG.wheel_radius_m / CFG.wheel_base_m
+    for t, v, heading, dt in fed:
+        left, right = samples[index[t]].wheels
+        expect = float(wrap(wheel_heading(left - left0, right - right0, CFG)))
+        assert heading == pytest.approx(expect, abs=1e-12)
+        assert -math.pi < heading <= math.pi
+        assert dt == pytest.approx(1.0 / CFG.slow_rate_hz)
+        assert abs(v) <= CFG.tick_m * CFG.slow_rate_hz + 1e-9     # on the spot, but for ticks
+    headings = np.array([f[2] for f in fed])
+    assert np.sum(np.abs(np.diff(headings)) > math.pi) == 2          # it went through the cut
+    true_at = truth[[index[f[0]] for f in fed]]
+    assert np.all(np.abs(np.unwrap(headings) - true_at) < quantization)   # within a tick
+    # and the estimate follows the wheels, not the gyro
+    gyro_error = abs(float(wrap(imu.estimate[TH] - truth[-1])))
+    assert gyro_error > 0.25
+    assert errors[-1] < 0.03 and max(errors) < 0.05, (errors[-1], max(errors))
+    assert errors[-1] < 0.1 * gyro_error
+    assert loc.filter.x[SG] == pytest.approx(0.03, abs=0.01)          # it found the gyro's scale
+
+
+def _with_bad_wheels(samples, indices):
+    return [Sample(s.t, s.imu, (math.nan, math.nan)) if i in indices else s
+            for i, s in enumerate(samples)]
+
+
+def test_a_non_finite_wheel_sample_at_a_slow_step_does_not_break_the_speed():
+    samples, truth_x = synthetic_drive()
+    bad = 10 * round(CFG.fast_rate_hz)          # the latest wheel sample at the 10 s slow step
+    assert bad % CFG.fast_steps_per_slow == 0
+    loc = Localizer(CFG, 'double')
+    speeds = []
+    for s in _with_bad_wheels(samples, {bad}):
+        loc.step(s)
+        speeds.append(loc.estimate[V])
+    # measured: without the NaN 0.006 m short and v >= 0.22 m/s around it; with it
+    # v drops to 0.04 m/s and the drive ends 0.13 m short
+    assert min(speeds[bad:bad + 60]) > 0.15
+    assert abs(loc.estimate[X] - truth_x) < 0.02
+
+
+def test_a_non_finite_first_wheel_sample_does_not_lose_the_wheels_heading():
+    samples, truth = synthetic_spin()
+    loc = Localizer(CFG, 'double')
+    for s in _with_bad_wheels(samples, {0}):
+        loc.step(s)
+    # measured: 0 slow steps fused and the heading 0.25 rad off (the gyro's scale error)
+    assert loc.filter.health.slow_steps >= 0.9 * (len(samples) - 1) // CFG.fast_steps_per_slow
+    assert abs(float(wrap(loc.estimate[TH] - truth[-1]))) < 0.03
+
+
 def test_localizer_rejects_an_unknown_estimator():
     with pytest.raises(ValueError, match='estimator'):
         Localizer(CFG, 'kalman')
@@ -183,3 +298,44 @@ def test_every_estimator_runs_on_the_same_synthetic_drive(kind):
     # the estimate moved forward with the robot
     mid = len(samples) // 2
     assert trace[mid, X] == pytest.approx(_trapezoid(samples[mid].t)[1], abs=0.15)
+
+
+def _square_drive(rate_hz=20.0):
+    """Samples of a 1 m square driven at 0.2 m/s with on-the-spot turns at 1 rad/s, from
+    rest, through motors with a 0.1 s lag; encoder angles floored to the 20 slots, a
+    noiseless gyro and accelerometer."""
+    r, l, tick = CFG.wheel_radius_m, CFG.wheel_base_m, 2 * math.pi / CFG.encoder_counts_per_rev
+    dt = 1.0 / rate_hz
+    segments = [(0.0, 0.0, 1.0)] + [(0.2, 0.0, 5.0), (0.0, 1.0, math.pi / 2)] * 4
+    t, x, y, th, phi_l, phi_r, v, w, out = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, []
+    for v_cmd, w_cmd, duration in segments:
+        for _ in range(int(round(duration / dt))):
+            t += dt
+            a = (v_cmd - v) * dt / 0.1
+            v, w = v + a, w + (w_cmd - w) * dt / 0.1
+            x, y, th = x + v * dt * math.cos(th), y + v * dt * math.sin(th), th + w * dt
+            phi_l += (v - w * l / 2) * dt / r
+            phi_r += (v + w * l / 2) * dt / r
+            wheels = (math.floor(phi_l / tick) * tick, math.floor(phi_r / tick) * tick)
+            out.append((round(t, 6), (a / dt, w), wheels))
+    return out, (x, y, th)
+
+
+@pytest.mark.parametrize('drop', [0.0, 0.1])
+def test_lost_messages_stretch_the_slow_window_but_do_not_skew_it(drop):
+    """Best-effort topics lose messages under load: the estimate must not care (the slow
+    step waits for wheels stamped like its IMU sample, so both cover the same window)."""
+    samples, (x, y, th) = _square_drive()
+    rng = np.random.default_rng(4)
+    loc = Localizer(CFG, 'double')
+    for t, imu, wheels in samples:
+        imu = None if rng.random() < drop else imu
+        wheels = None if rng.random() < drop else wheels
+        if imu is not None or wheels is not None:
+            loc.step(Sample(t, imu, wheels))
+    est = loc.estimate
+    # measured: 0.9 cm / 0.037 rad with every message, 0.6-2.3 cm / 0.02-0.042 rad with a
+    # tenth of them lost (seeds 1-4); a quantized 20-slot heading is good to ~0.03 rad
+    assert math.hypot(est[X] - x, est[Y] - y) < 0.04
+    assert abs(wrap(est[TH] - th)) < 0.05
+    assert loc.filter.health.resets == 0 and loc.filter.health.nan_dropped == 0

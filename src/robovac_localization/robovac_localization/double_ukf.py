@@ -20,9 +20,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter, unscented_transform
 
-from .models import (DIM_X, LocalizationConfig, fast_process_noise, initial_covariance,
-                     motion, process_noise,
-                     residual_x, state_add, state_mean, velocity_measurement, wheel_noise,
+from .models import (DIM_X, KW, SG, LocalizationConfig, fast_process_noise, initial_covariance,
+                     motion, plain_velocity_measurement, process_noise, restart_window,
+                     residual_x, state_add, state_mean, wheel_measurement,
+                     wheel_measurement_mean, wheel_noise, wheel_residual, wheel_velocity_noise,
                      yaw_rate_measurement)
 
 
@@ -45,11 +46,12 @@ def sigma_points(config: LocalizationConfig, dim_x: int = DIM_X) -> MerweScaledS
 
 
 def make_ukf(config: LocalizationConfig, dim_z: int, hx, dt: float, fx=motion,
-             dim_x: int = DIM_X) -> UnscentedKalmanFilter:
+             dim_x: int = DIM_X, z_mean_fn=None, residual_z=None) -> UnscentedKalmanFilter:
     """A filterpy UKF over the robot state with angle-safe mean, residual and add."""
     return UnscentedKalmanFilter(dim_x=dim_x, dim_z=dim_z, dt=dt, hx=hx, fx=fx,
                                  points=sigma_points(config, dim_x), x_mean_fn=state_mean,
-                                 residual_x=residual_x, state_add=state_add)
+                                 residual_x=residual_x, state_add=state_add,
+                                 z_mean_fn=z_mean_fn, residual_z=residual_z)
 
 
 def is_spd(p: np.ndarray) -> bool:
@@ -68,17 +70,22 @@ def _sqrt(p: np.ndarray) -> np.ndarray:
 
 class DoubleUkf:
     def __init__(self, config: LocalizationConfig, x0=None, p0=None, fx=motion,
-                 fast_hx=yaw_rate_measurement, slow_hx=velocity_measurement,
-                 fast_q=fast_process_noise, fast_r=None, slow_r=wheel_noise):
+                 fast_hx=yaw_rate_measurement, slow_hx=wheel_measurement,
+                 fast_q=fast_process_noise, fast_r=None, slow_r=wheel_noise,
+                 restart=restart_window, consider=(SG, KW),
+                 slow_z_mean=wheel_measurement_mean, slow_residual=wheel_residual):
         self.config = config
         self.fast_dt = 1.0 / config.fast_rate_hz
         self.slow_dt = 1.0 / config.slow_rate_hz
         dim = DIM_X if x0 is None else len(x0)     # tests may run smaller linear models
         self.fast = make_ukf(config, 1, fast_hx, self.fast_dt, fx, dim)
-        self.slow = make_ukf(config, 2, slow_hx, self.slow_dt, fx, dim)
+        self.slow = make_ukf(config, 2, slow_hx, self.slow_dt, fx, dim, slow_z_mean,
+                             slow_residual)
         self.fast_r = fast_r if fast_r is not None else np.array([[config.gyro_noise_std ** 2]])
         self.fast_q, self.slow_r = fast_q, slow_r
         self.fx = fx
+        self.restart = restart        # (x, P) -> (x, P) at the start of a slow window
+        self.consider = tuple(consider or ())     # states the fast update must not move
         self.x = np.zeros(DIM_X) if x0 is None else np.array(x0, dtype=float)
         self.P = initial_covariance(config) if p0 is None else np.array(p0, float)
         self.health = FilterHealth()
@@ -95,6 +102,19 @@ class DoubleUkf:
         m = _sqrt(self.P) @ np.linalg.inv(_sqrt(prior_cov))
         dev = np.array([residual_x(p, prior_mean) for p in self.points])
         self.points = np.array([state_add(self.x, m @ d) for d in dev])
+
+    def _schmidt(self, prior, f: UnscentedKalmanFilter) -> tuple:
+        """The fast update again with the calibration states held (a Schmidt, or
+        consider, update): their gain rows are zeroed and P follows the Joseph form for
+        that gain, so their cross-covariances stay right. The gyro alone cannot tell
+        its scale from an unmodelled yaw acceleration: when it may, every turn's start
+        pumps s_g (the benchmark saw +9 %); only the wheels calibrate it."""
+        k, s = f.K, f.S
+        kc = k.copy()
+        kc[list(self.consider)] = 0.0
+        x = state_add(prior[0], kc @ f.y)
+        p = prior[1] - kc @ s @ k.T - k @ s @ kc.T + kc @ s @ kc.T
+        return x, p
 
     def _gate(self, ukf: UnscentedKalmanFilter) -> bool:
         gate = self.config.mahalanobis_gate
@@ -125,7 +145,7 @@ class DoubleUkf:
         f = self.fast
         mean, spread = unscented_transform(self.points, f.Wm, f.Wc, None, state_mean,
                                            residual_x)
-        f.x, f.P = mean, spread + self.fast_q(self.config, dt)
+        f.x, f.P = mean, spread + self.fast_q(self.config, dt, mean)
         # the points must carry the process noise too, as filterpy's redraw after predict
         # does: else the gain and the gate see the spread without Q (K too small)
         self.x, self.P = f.x.copy(), f.P.copy()
@@ -143,6 +163,8 @@ class DoubleUkf:
                 f.x, f.P = prior
             else:
                 fused = True
+                if self.consider:
+                    f.x, f.P = self._schmidt(prior, f)
         else:
             self.health.nan_dropped += 1
         self.x, self.P = f.x.copy(), 0.5 * (f.P + f.P.T)
@@ -154,25 +176,33 @@ class DoubleUkf:
         self._commit('fast filter')
         return fused
 
-    def slow_step(self, v_wheel: float, w_wheel: float, dt: float | None = None) -> bool:
+    def slow_step(self, v_wheel: float, heading_wheel: float, dt: float | None = None) -> bool:
         """One slow step: the carried points are the process estimate; correct with the
         wheel velocities (eqs 3.26-3.27), then draw the next set of points."""
         dt = self.slow_dt if dt is None else dt
         fused = False
-        if math.isfinite(v_wheel) and math.isfinite(w_wheel) and dt > 0:
+        measured = math.isfinite(v_wheel) and math.isfinite(heading_wheel) and dt > 0
+        if measured:
             self.health.slow_steps += 1
             s = self.slow
             s.sigmas_f = self.points
             s.x, s.P = self.x.copy(), self.P.copy()
-            s.update(np.array([v_wheel, w_wheel]), R=self.slow_r(self.config, dt))
+            s.update(np.array([v_wheel, heading_wheel]), R=self.slow_r(self.config, dt), dt=dt,
+                     lead_s=0.5 * self.fast_dt)
             if self._gate(s):
                 self.health.gated += 1
             else:
                 self.x, self.P = s.x.copy(), 0.5 * (s.P + s.P.T)
                 fused = True
+            if self.restart is not None:        # the wheels' window restarts here too
+                self.x, self.P = self.restart(self.x, self.P)
         else:
-            self.health.nan_dropped += 1
+            self.health.nan_dropped += 1        # the next window spans this one too
+        resets = self.health.resets
         self._commit('slow filter')
+        if self.health.resets > resets and measured and self.restart is not None:
+            self.x, self.P = self.restart(self.x, self.P)   # the caller's window restarted
+            self._good = (self.x.copy(), self.P.copy())
         self._draw()
         return fused
 
@@ -190,6 +220,7 @@ class FastOnlyUkf:
         self.ukf.Q = fast_process_noise(self.config, dt)
         self.ukf.predict(dt, accel_x=accel_x)
         self.ukf.update(np.array([gyro_z]))
+        self.ukf.x, self.ukf.P = restart_window(self.ukf.x, self.ukf.P)   # unused here
 
     @property
     def x(self):
@@ -201,7 +232,7 @@ class SlowOnlyUkf:
 
     def __init__(self, config: LocalizationConfig):
         self.config = config
-        self.ukf = make_ukf(config, 2, velocity_measurement, 1.0 / config.slow_rate_hz)
+        self.ukf = make_ukf(config, 2, plain_velocity_measurement, 1.0 / config.slow_rate_hz)
         self.ukf.P = initial_covariance(config)
         self._good = self.ukf.P.copy()
 
@@ -212,8 +243,9 @@ class SlowOnlyUkf:
         self.ukf.Q = process_noise(self.config, dt)
         try:
             self.ukf.predict(dt)
-            self.ukf.update(np.array([v_wheel, w_wheel]), R=wheel_noise(self.config, dt))
+            self.ukf.update(np.array([v_wheel, w_wheel]), R=wheel_velocity_noise(self.config, dt))
             self.ukf.P = 0.5 * (self.ukf.P + self.ukf.P.T)
+            self.ukf.x, self.ukf.P = restart_window(self.ukf.x, self.ukf.P)
             if is_spd(self.ukf.P):
                 self._good = self.ukf.P.copy()
             else:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .double_ukf import DoubleUkf, FastOnlyUkf, SlowOnlyUkf
-from .models import LocalizationConfig, wheel_velocities
+from .models import LocalizationConfig, wheel_heading, wheel_velocities, wrap
 from .wheel_odometry import ImuDeadReckoning, WheelOdometry
 
 ESTIMATORS = ('wheel', 'imu', 'fast', 'slow', 'double')
@@ -73,6 +73,8 @@ class Localizer:
         self.fast_count = 0
         self.slow_anchor = None        # (t, left, right) at the last slow step
         self.latest_wheels = None
+        self.first_wheels = None       # (t, left, right): the wheels' heading is 0 here
+        self.bad_wheels = 0            # wheel samples with NaN/Inf angles, dropped
 
     @property
     def estimate(self) -> np.ndarray:
@@ -87,8 +89,13 @@ class Localizer:
     def step(self, sample: Sample) -> bool:
         """Fuse one sample; True when the estimate changed (a fast step ran)."""
         self.t = sample.t
+        if sample.wheels is not None and not all(math.isfinite(v) for v in sample.wheels):
+            self.bad_wheels += 1            # a NaN angle must not anchor a window or heading
+            sample = Sample(sample.t, sample.imu, None)
         if sample.wheels is not None:
             self.latest_wheels = (sample.t, *sample.wheels)
+            if self.first_wheels is None:
+                self.first_wheels = self.latest_wheels
             self.wheel.update(sample.t, *sample.wheels)
             if self.slow_anchor is None:
                 self.slow_anchor = self.latest_wheels
@@ -100,6 +107,8 @@ class Localizer:
             return False
         if self.last_imu_t is None:
             self.last_imu_t = sample.t
+            if self.latest_wheels is not None:      # the filter's first window starts here
+                self.slow_anchor = self.latest_wheels
             return False
         dt = sample.t - self.last_imu_t
         self.last_imu_t = sample.t
@@ -110,9 +119,14 @@ class Localizer:
         self.filter.fast_step(dt, accel_x, gyro_z) if self.kind == 'double' else \
             self.filter.step(dt, accel_x, gyro_z)
         self.fast_count += 1
-        if self.kind == 'double' and self.fast_count >= self.config.fast_steps_per_slow:
+        # The slow step waits for wheels stamped with this very IMU sample, so that the
+        # window the filter integrated is the window the encoders measured: a lost or late
+        # wheel message (best effort, under load) stretches the window, never skews it.
+        if self.kind == 'double' and self.fast_count >= self.config.fast_steps_per_slow \
+                and sample.wheels is not None:
             self.fast_count = 0
-            self.filter.slow_step(*self._wheel_velocity())
+            v, _, dt = self._wheel_velocity()
+            self.filter.slow_step(v, self._wheel_heading(), dt)
         return True
 
     def _wheel_velocity(self):
@@ -124,6 +138,13 @@ class Localizer:
         self.slow_anchor = self.latest_wheels
         v, w = wheel_velocities(l1 - l0, r1 - r0, t1 - t0, self.config)
         return v, w, t1 - t0
+
+    def _wheel_heading(self) -> float:
+        """The wheels' heading since the first sample (eq 3.27 integrated)."""
+        if self.latest_wheels is None:
+            return math.nan
+        (_, l1, r1), (_, l0, r0) = self.latest_wheels, self.first_wheels
+        return float(wrap(wheel_heading(l1 - l0, r1 - r0, self.config)))
 
     def _slow_only(self) -> bool:
         if self.latest_wheels is None or self.slow_anchor is None:

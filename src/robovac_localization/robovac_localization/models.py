@@ -1,11 +1,32 @@
 """Process and measurement models of the seed's double UKF (section 3.2.1).
 
-State x = [x, y, theta, v, omega, b_g] in the odom frame (REP-103): the seed's five
-states plus the gyro's bias. The start-up calibration removes the turn-on bias, but
-the bias keeps walking (the benchmark measured the heading of a bias-blind filter
-drifting by tens of degrees in minutes); with b_g in the state the wheels' yaw rate
-makes it observable, exactly so whenever the robot stands still. Everything here is
-pure numpy: the filters in double_ukf.py hand these functions to filterpy.
+State x = [x, y, theta, v, omega, b_g, s_g, k_w, s_win, d_w] in the odom frame
+(REP-103): the seed's five states, three constants of the sensors that the two filters
+can calibrate against each other, because each one is measured better by the other
+sensor, and two states of the wheels' measurement:
+
+* b_g, the gyro's bias. The start-up calibration removes the turn-on bias, but the
+  bias keeps walking (a bias-blind filter's heading drifted by tens of degrees in
+  minutes); the wheels' yaw rate makes it observable, exactly so at standstill.
+* s_g, the gyro's scale error (about 1 % on an MPU9250): the gyro reads
+  (1 + s_g) omega + b_g. On-the-spot turns, where the wheels turn-rate is good to
+  about 0.5 %, make it observable.
+* k_w, the wheels' curvature error (rad/m): unequal wheel radii make straight wheel
+  odometry curve, by 0.01-0.05 rad per metre in the benchmark's runs. The wheels
+  read omega + k_w v; driving straight with a calibrated gyro makes it observable.
+* s_win, the distance since the last slow step. The encoders measure the mean speed
+  over the 0.25 s window, not the speed at its end (a lag of 0.125 s that a turn's
+  sharp start turns into a false scale error); the accumulator lets the slow filter
+  compare like with like, and restarts at zero, exactly known, after each slow step.
+* d_w, the wheels' heading error: the heading of wheel odometry is
+  r (phi_r - phi_l) / l (eq 3.27 integrated), so its tick quantization does not
+  accumulate, it stays within a tick (about 1 degree). Its error grows only with the
+  curvature error k_w and with slip, so the slow filter measures theta + d_w with the
+  quantization's small noise instead of a yaw rate with 0.16 rad/s of it; standing
+  still, d_w does not change, so the wheels pin the gyro's bias.
+
+Everything here is pure numpy: the filters in double_ukf.py hand these functions to
+filterpy.
 """
 from __future__ import annotations
 
@@ -14,8 +35,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-X, Y, TH, V, W, BG = range(6)
-DIM_X = 6
+X, Y, TH, V, W, BG, SG, KW, S_WIN, D_W = range(10)
+DIM_X = 10
 
 
 class LocalizationConfigError(ValueError):
@@ -44,6 +65,10 @@ class LocalizationConfig:
     wheel_speed_noise_std: float = 0.02  # m/s per wheel, beyond the tick quantization
     gyro_bias_walk: float = 5e-4        # rad/s/sqrt(s): how fast the gyro bias wanders
     gyro_bias_init_std: float = 0.005   # rad/s: bias left after the start-up calibration
+    gyro_scale_std: float = 0.02        # fraction: prior of the gyro's scale error
+    wheel_curvature_std: float = 0.05   # rad/m: prior of the wheels' curvature error
+    wheel_slip_per_sqrt_m: float = 0.005        # rad/sqrt(m): wheel heading error per travel
+    wheel_turn_slip_per_sqrt_rad: float = 0.01  # rad/sqrt(rad): ... per turn
     mahalanobis_gate: float = 0.0       # reject innovations beyond this (0: off)
     alpha: float = 1.0                  # Merwe scaled sigma points (lambda = 0: no
                                         # negative centre weight, which broke P at 0.1)
@@ -54,7 +79,9 @@ class LocalizationConfig:
         positives = ('fast_rate_hz', 'slow_rate_hz', 'wheel_base_m', 'wheel_radius_m',
                      'accel_noise_std', 'gyro_noise_std', 'process_accel_std',
                      'process_yaw_accel_std', 'process_pose_std', 'wheel_speed_noise_std',
-                     'gyro_bias_walk', 'gyro_bias_init_std', 'alpha')
+                     'gyro_bias_walk', 'gyro_bias_init_std', 'gyro_scale_std',
+                     'wheel_curvature_std', 'wheel_slip_per_sqrt_m',
+                     'wheel_turn_slip_per_sqrt_rad', 'alpha')
         for name in positives:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -86,20 +113,57 @@ def wrap(angle):
 
 def motion(x: np.ndarray, dt: float, accel_x: float = 0.0) -> np.ndarray:
     """Eqs 3.14-3.19: constant v and omega over dt; the fast filter advances v by the
-    measured forward acceleration (eq 3.21's v + a_x dt, moved into the process)."""
+    measured forward acceleration (eq 3.21's v + a_x dt, moved into the process). The
+    window accumulators integrate the same v and omega."""
     heading = x[TH] + x[W] * dt
     out = np.array(x, dtype=float, copy=True)
     out[V] = x[V] + accel_x * dt
     out[X] = x[X] + x[V] * dt * math.cos(heading)
     out[Y] = x[Y] + x[V] * dt * math.sin(heading)
     out[TH] = wrap(heading)
+    out[S_WIN] = x[S_WIN] + x[V] * dt
+    out[D_W] = x[D_W] + x[KW] * x[V] * dt
     return out
 
 
-def velocity_measurement(x: np.ndarray) -> np.ndarray:
-    """What both filters measure: [v, omega]. The position rows of eqs 3.23-3.25 are
-    functions of these same velocities and the prior state, so they add no
-    information and are left out (their noise would be fully correlated)."""
+def wheel_measurement(x: np.ndarray, dt: float, lead_s: float = 0.0) -> np.ndarray:
+    """What the wheels measure at a slow step (eqs 3.26-3.27): the mean speed over the
+    window of dt, and their heading theta + d_w. The position rows of eqs 3.23-3.25
+    are functions of these and the prior state, so they add no information."""
+    return np.array([x[S_WIN] / dt, wrap(x[TH] + x[W] * lead_s + x[D_W])])
+
+
+def wheel_measurement_mean(sigmas: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    return np.array([np.dot(weights, sigmas[:, 0]),
+                     math.atan2(np.dot(weights, np.sin(sigmas[:, 1])),
+                                np.dot(weights, np.cos(sigmas[:, 1])))])
+
+
+def wheel_residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = np.asarray(a, dtype=float) - b
+    d[1] = wrap(d[1])
+    return d
+
+
+def wheel_heading(d_left_rad: float, d_right_rad: float, config) -> float:
+    """Eq 3.27 integrated: the wheels' heading change from their angle changes."""
+    return (d_right_rad - d_left_rad) * config.wheel_radius_m / config.wheel_base_m
+
+
+def restart_window(x: np.ndarray, p: np.ndarray) -> tuple:
+    """The accumulators after a slow step: zero, exactly, and uncorrelated with the rest
+    (a variance of 1e-12 keeps P positive definite)."""
+    x, p = np.array(x, dtype=float), np.array(p, dtype=float)
+    x[S_WIN] = 0.0
+    p[S_WIN, :] = 0.0
+    p[:, S_WIN] = 0.0
+    p[S_WIN, S_WIN] = 1e-12
+    return x, p
+
+
+def plain_velocity_measurement(x: np.ndarray) -> np.ndarray:
+    """[v, omega] without the curvature error: the wheels-only baseline, which has no
+    second sensor to calibrate them against."""
     return np.array([x[V], x[W]])
 
 
@@ -124,30 +188,37 @@ def state_add(x: np.ndarray, dx: np.ndarray) -> np.ndarray:
 
 
 def initial_covariance(config: LocalizationConfig) -> np.ndarray:
-    """Docked at the odom origin, standing still, with the calibration's residual bias."""
-    return np.diag([1e-6, 1e-6, 1e-6, 1e-4, 1e-4, config.gyro_bias_init_std ** 2])
+    """Docked at the odom origin, standing still, with the calibration's residual bias
+    and the datasheet spread of the two scale errors."""
+    return np.diag([1e-6, 1e-6, 1e-6, 1e-4, 1e-4, config.gyro_bias_init_std ** 2,
+                    config.gyro_scale_std ** 2, config.wheel_curvature_std ** 2, 1e-12, 1e-12])
 
 
-def process_noise(config: LocalizationConfig, dt: float) -> np.ndarray:
+def process_noise(config: LocalizationConfig, dt: float, x=None) -> np.ndarray:
     """Q for one step of dt: white acceleration on v and omega (random walk), a small
-    floor on the pose for slip, the gyro bias's random walk."""
+    floor on the pose for slip, the gyro bias's random walk. The two scale errors are
+    constants (no process noise: their variance only shrinks)."""
     q = np.zeros((DIM_X, DIM_X))
     q[BG, BG] = config.gyro_bias_walk ** 2 * dt
-    q[X, X] = q[Y, Y] = config.process_pose_std ** 2
+    q[X, X] = q[Y, Y] = q[S_WIN, S_WIN] = config.process_pose_std ** 2
     q[TH, TH] = (config.process_pose_std / 2.0) ** 2
+    if x is not None:                 # wheel slip: the wheels' heading error grows with motion
+        q[D_W, D_W] = (config.wheel_slip_per_sqrt_m ** 2 * abs(x[V]) +
+                       config.wheel_turn_slip_per_sqrt_rad ** 2 * abs(x[W])) * dt
+    q[D_W, D_W] += 1e-12
     q[V, V] = (config.process_accel_std * dt) ** 2
     q[W, W] = (config.process_yaw_accel_std * dt) ** 2
     return q
 
 
 def yaw_rate_measurement(x: np.ndarray) -> np.ndarray:
-    """Eq 3.22: the gyro measures omega, offset by its bias."""
-    return np.array([x[W] + x[BG]])
+    """Eq 3.22: the gyro measures omega, scaled by 1 + s_g and offset by its bias."""
+    return np.array([(1.0 + x[SG]) * x[W] + x[BG]])
 
 
-def fast_process_noise(config: LocalizationConfig, dt: float) -> np.ndarray:
+def fast_process_noise(config: LocalizationConfig, dt: float, x=None) -> np.ndarray:
     """Q of the fast step: the accelerometer's noise enters v through eq 3.21."""
-    q = process_noise(config, dt)
+    q = process_noise(config, dt, x)
     q[V, V] += (config.accel_noise_std * dt) ** 2
     return q
 
@@ -160,8 +231,18 @@ def wheel_velocities(d_left_rad: float, d_right_rad: float, dt: float,
     return np.array([(v_r + v_l) / 2.0, (v_r - v_l) / config.wheel_base_m])
 
 
-def wheel_noise(config: LocalizationConfig, dt: float) -> np.ndarray:
-    """R of [v, omega] from two wheels: quantization (both ends of dt, uniform) and
-    noise per wheel, propagated through eqs 3.26-3.27."""
+def wheel_velocity_noise(config: LocalizationConfig, dt: float) -> np.ndarray:
+    """R of [v, omega] from two wheels over dt (the wheels-only baseline's measurement):
+    quantization at both ends of dt, uniform, and noise per wheel, through eqs
+    3.26-3.27."""
     per_wheel = (config.tick_m / dt) ** 2 / 6.0 + config.wheel_speed_noise_std ** 2
     return np.diag([per_wheel / 2.0, 2.0 * per_wheel / config.wheel_base_m ** 2])
+
+
+def wheel_noise(config: LocalizationConfig, dt: float) -> np.ndarray:
+    """R of the wheel measurement: the mean speed's quantization (both ends of dt,
+    uniform) and noise per wheel through eq 3.26; the heading's quantization (one end:
+    the ticks since the start) through eq 3.27."""
+    per_wheel = (config.tick_m / dt) ** 2 / 6.0 + config.wheel_speed_noise_std ** 2
+    heading = 2.0 * config.tick_m ** 2 / 12.0 / config.wheel_base_m ** 2
+    return np.diag([per_wheel / 2.0, heading])

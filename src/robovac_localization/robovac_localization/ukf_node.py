@@ -14,7 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Imu, JointState
 
 from robovac_sim.ros_params import Param, declare_parameters, finite, positive, run_node
@@ -23,6 +23,11 @@ from .conversions import imu_sample, odometry_msg, stamp_s, time_msg, wheel_samp
 from .localizer import Localizer, MeasurementSync
 from .models import LocalizationConfig, LocalizationConfigError
 
+# Sensor-data QoS (best effort, as the drivers publish) with a deeper queue: a node that
+# falls behind under load for a moment must not lose the samples the filter needs.
+SENSOR_QOS = QoSProfile(history=qos_profile_sensor_data.history, depth=50,
+                        reliability=qos_profile_sensor_data.reliability,
+                        durability=qos_profile_sensor_data.durability)
 _DEFAULTS = LocalizationConfig()
 # Every field of LocalizationConfig is a parameter; the dataclass checks the ranges.
 PARAMS = [Param(f.name, getattr(_DEFAULTS, f.name), f'LocalizationConfig.{f.name} (see models.py)',
@@ -48,9 +53,8 @@ class UkfNode(Node):
         self.filtered_pub = self.create_publisher(Odometry, '/odometry/filtered', 10)
         self.wheel_pub = self.create_publisher(Odometry, '/odometry/wheel', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Imu, '/imu/data', self._on_imu, qos_profile_sensor_data)
-        self.create_subscription(JointState, '/joint_states', self._on_joints,
-                                 qos_profile_sensor_data)
+        self.create_subscription(Imu, '/imu/data', self._on_imu, SENSOR_QOS)
+        self.create_subscription(JointState, '/joint_states', self._on_joints, SENSOR_QOS)
         self.create_timer(self.p['diagnostics_period_s'], self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 
