@@ -40,3 +40,10 @@ clean:
 .PHONY: bench-localization
 bench-localization: venv
 	$(PY) benchmarks/localization.py $(ARGS)
+
+# Mapping benchmark: raw eq 3.47 vs the improved sonar model, replayed on UKF poses from
+# lawn-mower runs (4 worlds x 3 seeds, ~11 min on 2 cores), plus the per-reading update
+# cost at 2 and 5 cm cells in a 20 and a 200 m^2 room; ARGS=--quick for one short world.
+.PHONY: bench-mapping
+bench-mapping: venv
+	$(PY) benchmarks/mapping.py $(ARGS)

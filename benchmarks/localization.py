@@ -21,40 +21,40 @@ folders without simulating again.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import os
-import signal
-import subprocess
 import sys
-import time
 import timeit
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
-import shapely
-from shapely.geometry import LineString, Point, Polygon
-
+from lockstep_runs import (
+    FLOORPLANS,
+    REPO,
+    Mission,
+    bag_messages,
+    bench_args,
+    check_planned,
+    driven_clearance,
+    fmt,
+    gotos,
+    jsonable,
+    read_ground_truth,
+    simulate_and_score,
+    to_odom,
+)
 from robovac_localization.double_ukf import DoubleUkf, FastOnlyUkf, SlowOnlyUkf
 from robovac_localization.localizer import ESTIMATORS, Localizer, Sample
 from robovac_localization.models import LocalizationConfig
-from robovac_sim.evaluation import to_frame
-from robovac_sim.robot_geometry import ROBOT
-from robovac_sim.world_spec import load_world, obstacle_footprint, walls_geometry
+from robovac_sim.world_spec import load_world
 
-REPO = Path(__file__).resolve().parents[1]
-FLOORPLANS = REPO.parent / 'shared' / 'floorplans'
 WORLDS = {
     'living_room': REPO / 'src/robovac_bringup/robovac_bringup/worlds/living_room.yaml',
     'tb3_world': FLOORPLANS / 'tb3_world.yaml',
     'houseexpo_466543a7': FLOORPLANS / 'houseexpo_466543a7.yaml',
 }
 SEEDS = (0, 1, 2)
-MIN_CLEARANCE_M = 0.3           # planned centre path to any wall, obstacle or hole
-PARALLEL_RUNS = 2               # a 2-core machine
-DOMAIN_IDS = range(215, 233)    # ROS domains clear of the tests' random 100-200
 LOOP_TIME_S = {False: 600.0, True: 60.0}
 ATE_AIM_M = 0.05
 
@@ -83,33 +83,11 @@ ROUTES = {
 }
 
 
-@dataclass(frozen=True)
-class Mission:
-    world: str
-    kind: str                   # straight | turns | loop
-    seed: int
-    commands: tuple             # scripted driver program lines
-    path: tuple                 # planned centre path (start pose first), for the check
-    max_sim_time_s: float
-
-    @property
-    def name(self) -> str:
-        return f'{self.world}_{self.kind}_s{self.seed}'
-
-    @property
-    def program(self) -> str:
-        return '; '.join(self.commands)
-
-
 # ----------------------------------------------------------------------- missions
 
 
 def bearing(a, b) -> float:
     return math.atan2(b[1] - a[1], b[0] - a[0])
-
-
-def gotos(points) -> list[str]:
-    return [f'goto {x:g} {y:g}' for x, y in points]
 
 
 def straight_mission(route, legs: int):
@@ -163,121 +141,24 @@ def build_missions(quick: bool) -> list[Mission]:
     return missions
 
 
-def hazards(spec):
-    """Everything the robot's centre must keep away from: walls, solid obstacles, holes."""
-    parts = [walls_geometry(spec)]
-    parts += [obstacle_footprint(o) for o in spec.obstacles
-              if getattr(o, 'z_min', 0.0) < ROBOT.height_m]
-    parts += [Polygon(h.polygon) for h in spec.holes]
-    return shapely.union_all(parts)
-
-
-def planned_clearance(mission: Mission) -> float:
-    """Smallest distance of the planned path to a hazard; the dock itself is exempt (it
-    sits 0.2 m from its wall), so the first leg is checked from 0.15 m out."""
-    spec = load_world(WORLDS[mission.world])
-    hz = hazards(spec)
-    path = list(mission.path)
-    first = LineString(path[:2])
-    if first.length > 0.15:
-        path[0] = first.interpolate(0.15).coords[0]
-    legs = [LineString([a, b]) for a, b in zip(path, path[1:]) if a != b]
-    return min([leg.distance(hz) for leg in legs] + [Point(path[-1]).distance(hz)])
-
-
-# ----------------------------------------------------------------------- running
-
-
-def run_dir(out: Path, mission: Mission) -> Path:
-    return out / 'runs' / mission.name
-
-
-def bringup_argv(mission: Mission, folder: Path) -> list[str]:
-    return [sys.executable, '-m', 'robovac_bringup.bringup', '--world', str(WORLDS[mission.world]),
-            '--seed', str(mission.seed), '--out', str(folder), '--clock', 'lockstep',
-            '--max-sim-time', f'{mission.max_sim_time_s:g}', '--program', mission.program,
-            '--quiet']
-
-
-def run_env(domain: int) -> dict:
-    env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               FASTDDS_BUILTIN_TRANSPORTS='UDPv4', PYTHONUNBUFFERED='1')
-    return env
-
-
-def start_run(mission: Mission, out: Path, domain: int) -> tuple:
-    folder = run_dir(out, mission)
-    if folder.exists():
-        subprocess.run(['rm', '-rf', str(folder)], check=True)
-    folder.mkdir(parents=True)
-    log = open(folder / 'bringup.log', 'wb')
-    proc = subprocess.Popen(bringup_argv(mission, folder), env=run_env(domain), stdout=log,
-                            stderr=subprocess.STDOUT)
-    return proc, log, time.monotonic()
-
-
-def wall_limit(mission: Mission) -> float:
-    return 120.0 + mission.max_sim_time_s        # RTF >= 1 even with two runs at once
-
-
-def run_all(missions: list[Mission], out: Path) -> dict[str, float]:
-    """Run the missions, PARALLEL_RUNS at a time; returns each run's wall time (s)."""
-    pending = list(missions)
-    running: dict[int, tuple] = {}               # domain -> (mission, proc, log, t0)
-    walls: dict[str, float] = {}
-    base = os.getpid() % len(DOMAIN_IDS)
-    domains = [DOMAIN_IDS[(base + i) % len(DOMAIN_IDS)] for i in range(PARALLEL_RUNS)]
-    while pending or running:
-        for domain in domains:
-            if domain not in running and pending:
-                mission = pending.pop(0)
-                running[domain] = (mission, *start_run(mission, out, domain))
-                print(f'  start {mission.name} (domain {domain})', flush=True)
-        time.sleep(0.5)
-        for domain, (mission, proc, log, t0) in list(running.items()):
-            elapsed = time.monotonic() - t0
-            if proc.poll() is None and elapsed > wall_limit(mission):
-                print(f'  {mission.name}: over {wall_limit(mission):.0f} s wall, stopping',
-                      flush=True)
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(timeout=30)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
-            if proc.poll() is not None:
-                log.close()
-                walls[mission.name] = elapsed
-                print(f'  done  {mission.name}: exit {proc.returncode}, {elapsed:.0f} s wall',
-                      flush=True)
-                del running[domain]
-    return walls
-
-
 # ----------------------------------------------------------------------- replay
 
 
 def read_samples(bag: Path) -> list[Sample]:
     """The bag's /imu/data and /joint_states, grouped by header stamp (1 ms), in order."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
     imu, wheels = {}, {}
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        conns = [c for c in reader.connections if c.topic in ('/imu/data', '/joint_states')]
-        for conn, _, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
-            key = round(msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec / 1e6)
-            if conn.topic == '/imu/data':
-                imu[key] = (float(msg.linear_acceleration.x), float(msg.angular_velocity.z))
-            else:
-                names = list(msg.name)
-                try:
-                    left = msg.position[names.index('left_wheel_joint')]
-                    right = msg.position[names.index('right_wheel_joint')]
-                except (ValueError, IndexError):
-                    continue
-                wheels[key] = (float(left), float(right))
+    for topic, _, msg in bag_messages(bag, ('/imu/data', '/joint_states')):
+        key = round(msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec / 1e6)
+        if topic == '/imu/data':
+            imu[key] = (float(msg.linear_acceleration.x), float(msg.angular_velocity.z))
+        else:
+            names = list(msg.name)
+            try:
+                left = msg.position[names.index('left_wheel_joint')]
+                right = msg.position[names.index('right_wheel_joint')]
+            except (ValueError, IndexError):
+                continue
+            wheels[key] = (float(left), float(right))
     return [Sample(k / 1000.0, imu.get(k), wheels.get(k)) for k in sorted(set(imu) | set(wheels))]
 
 
@@ -301,19 +182,6 @@ def replay(samples: list[Sample], estimator: str) -> tuple[np.ndarray, str | Non
     return rows, failure, counters
 
 
-def read_ground_truth(folder: Path) -> np.ndarray:
-    """Rows t, x, y, yaw of ground_truth.csv (world frame)."""
-    return np.atleast_2d(np.loadtxt(folder / 'ground_truth.csv', delimiter=',', skiprows=1,
-                                    usecols=(0, 1, 2, 3)))
-
-
-def to_odom(gt: np.ndarray) -> np.ndarray:
-    """Ground truth in the odom frame, whose origin is the first ground-truth pose."""
-    origin = tuple(gt[0, 1:4])
-    x, y = to_frame(gt[:, 1], gt[:, 2], origin)
-    return np.column_stack([gt[:, 0], x, y, np.unwrap(gt[:, 3]) - origin[2]])
-
-
 def wrap_deg(angle_rad: float) -> float:
     return math.degrees(math.atan2(math.sin(angle_rad), math.cos(angle_rad)))
 
@@ -330,17 +198,6 @@ def score(estimate: np.ndarray, gt: np.ndarray) -> dict:
     return {'ate_rmse_m': ate, 'final_heading_error_deg': wrap_deg(last_est[3] - last_gt[3])}
 
 
-def driven_clearance(mission: Mission, world_gt: np.ndarray) -> float:
-    """Smallest distance of the robot's centre to a hazard over the run (ground truth,
-    every 5th tick), once it is 0.15 m away from the dock it starts on."""
-    spec = load_world(WORLDS[mission.world])
-    xy = world_gt[::5, 1:3]
-    away = np.hypot(*(xy - np.array(spec.start_pose[:2])).T) > 0.15
-    if not away.any():
-        return math.nan
-    return float(shapely.distance(shapely.points(xy[away]), hazards(spec)).min())
-
-
 def score_run(mission: Mission, folder: Path) -> list[dict]:
     metrics = json.loads((folder / 'metrics.json').read_text())
     world_gt = read_ground_truth(folder)
@@ -354,7 +211,7 @@ def score_run(mission: Mission, folder: Path) -> list[dict]:
               'wall_time_s': metrics.get('wall_time_s'),
               'collisions': metrics.get('collisions'),
               'min_clearance_m': metrics.get('min_clearance_m'),      # body, dock included
-              'driven_centre_clearance_m': driven_clearance(mission, world_gt),
+              'driven_centre_clearance_m': driven_clearance(world_gt, WORLDS[mission.world]),
               'final_state': metrics.get('final_state'),
               'online_ate_rmse_m': metrics.get('ate_rmse_m'),
               'gt_first_pose_from_start_m': gt_start_offset,
@@ -387,7 +244,7 @@ def per_call_us(make_filter, step, inputs, chunk: int = 200) -> float:
     for start in range(0, len(inputs), chunk):
         part = inputs[start:start + chunk]
         f, it = make_filter(), iter(part)
-        total += timeit.timeit(lambda: step(f, *next(it)), number=len(part))
+        total += timeit.timeit(lambda f=f, it=it: step(f, *next(it)), number=len(part))
     return total / len(inputs) * 1e6
 
 
@@ -417,10 +274,6 @@ def step_cost(iterations: int = 2000) -> dict:
 
 
 # ----------------------------------------------------------------------- report
-
-
-def fmt(value, spec) -> str:
-    return '-' if value is None else format(value, spec)
 
 
 def print_table(records: list[dict]) -> None:
@@ -492,50 +345,16 @@ def print_summary(s: dict, cost: dict) -> None:
           f'{cost["double_cpu_fraction_at_rate"] * 100:.2f} % of a core at 20/4 Hz')
 
 
-def jsonable(value):
-    """Plain JSON: infinities (a diverged filter) become null."""
-    if isinstance(value, dict):
-        return {k: jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    ap.add_argument('--quick', action='store_true',
-                    help='one world, one seed, short missions (a 60 s loop)')
-    ap.add_argument('--out', type=Path, default=REPO / 'out/bench/localization')
-    ap.add_argument('--replay-only', action='store_true',
-                    help='score the run folders already in --out; simulate nothing')
-    args = ap.parse_args(argv)
+    args = bench_args(__doc__, REPO / 'out/bench/localization',
+                      'one world, one seed, short missions (a 60 s loop)', argv)
     out = args.out.resolve()
     missions = build_missions(args.quick)
+    if not check_planned(missions, WORLDS):
+        return 1
 
-    for m in missions:
-        clearance = planned_clearance(m)
-        if clearance < MIN_CLEARANCE_M:
-            print(f'{m.name}: planned path comes {clearance:.3f} m from a hazard '
-                  f'(< {MIN_CLEARANCE_M} m)', file=sys.stderr)
-            return 1
-    print(f'{len(missions)} missions, planned paths >= {MIN_CLEARANCE_M} m from hazards')
-
-    t0 = time.monotonic()
-    walls = {} if args.replay_only else run_all(missions, out)
-    sim_wall = time.monotonic() - t0
-
-    t1 = time.monotonic()
-    records, failed = [], []
-    for m in missions:
-        folder = run_dir(out, m)
-        try:
-            records += score_run(m, folder)
-        except (OSError, ValueError, KeyError, IndexError) as err:
-            failed.append(m.name)
-            print(f'{m.name}: cannot score: {err}', file=sys.stderr)
-    replay_wall = time.monotonic() - t1
+    records, failed, walls, sim_wall, replay_wall = simulate_and_score(
+        missions, WORLDS, out, args.replay_only, score_run)
     cost = step_cost()
     s = summary(records, walls) if records else {}
     s.update(simulate_wall_s=sim_wall, replay_wall_s=replay_wall, failed_runs=failed)

@@ -24,7 +24,7 @@ METRIC_KEYS = {
     'robot_radius_m', 'brush_width_m', 'cleanable_area_m2', 'cleaned_area_m2', 'coverage',
     'collisions', 'min_clearance_m', 'falls', 'room_exits', 'ate_rmse_m',
     'dirt_grains_total', 'dirt_grains_removed', 'battery_min_pct', 'battery_depleted',
-    'docked_at_end'}
+    'docked_at_end', 'map_iou', 'mapped_free_area_m2', 'true_free_area_m2', 'map_area_error_m2'}
 SIM_NODES = {'world', 'sonar_driver', 'imu_driver', 'wheel_encoder_driver', 'cliff_driver',
              'evaluator', 'scripted_driver'}
 # In tb3_world the dock is 0.2 m from the south wall, facing north: forward, then back
@@ -74,6 +74,11 @@ def wall_run(tmp_path_factory):
         os.kill(victim, signal.SIGKILL)
         box['killed_pid'] = victim
         box['killed_at'] = last_sim_time(gt)
+        # the mapping node too, once it has saved a map: its restart must resume from it
+        from robovac_mapping.map_io import load_map
+        wait_for(lambda: (out / 'map.yaml').exists(), 120, 'a saved map', run.proc)
+        box['map_before_kill'] = load_map(out / 'map.yaml')
+        os.kill(run.child_pids()['occupancy_grid_node'], signal.SIGKILL)
         box['code'] = run.wait(300)
     finally:
         run.stop()
@@ -196,6 +201,36 @@ def test_killed_driver_is_restarted_and_the_run_goes_on(wall_run):
         reader.close()
     stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in msgs]
     assert max(stamps) > wall_run['killed_at'] + 10, 'no sonar readings after the restart'
+
+
+def test_the_map_is_published_saved_scored_and_survives_a_restart(wall_run):
+    from robovac_mapping.map_io import load_map
+    run = wall_run['run']
+    assert 'restarted occupancy_grid' in run.bringup_log()
+    reader = _bag(run.out)
+    try:
+        for topic in ('/map', '/coverage_map'):
+            kind, grids = _messages(reader, topic)
+            assert kind == 'nav_msgs/msg/OccupancyGrid'
+            assert {g.header.frame_id for g in grids} == {'odom'}
+            last = np.asarray(grids[-1].data, dtype=np.int8)
+            assert last.size == grids[-1].info.width * grids[-1].info.height
+            assert set(np.unique(last)) <= set(range(-1, 101))
+    finally:
+        reader.close()
+    # what the killed node had mapped is still in the final map (it resumed from its file)
+    before, res, origin = wall_run['map_before_kill']
+    after, res_after, origin_after = load_map(run.out / 'map.yaml')
+    assert res_after == res
+    shift = [round((o0 - o1) / res) for o0, o1 in zip(origin[:2], origin_after[:2])]
+    rows, cols = np.nonzero(before >= 0)
+    assert len(rows) > 100
+    kept = after[rows + shift[1], cols + shift[0]] >= 0
+    assert kept.mean() > 0.99, f'only {kept.mean():.1%} of the mapped cells survived the restart'
+    assert np.count_nonzero(after >= 0) > len(rows)      # and it went on mapping
+    metrics = run.metrics()
+    assert metrics['mapped_free_area_m2'] > 0.3 and metrics['true_free_area_m2'] > 5
+    assert metrics['map_iou'] is not None and 0.0 < metrics['map_iou'] <= 1.0
 
 
 def test_no_node_outside_the_simulator_reads_ground_truth(wall_run):

@@ -30,6 +30,7 @@ NODES = {
     'cliff_driver': ('robovac_sim.nodes.cliff_driver', True),
     'evaluator': ('robovac_sim.nodes.evaluator', True),
     'ukf': ('robovac_localization.ukf_node', True),
+    'occupancy_grid': ('robovac_mapping.occupancy_grid_node', True),
     'scripted_driver': ('robovac_sim.nodes.scripted_driver', True),
     'bag_recorder': ('robovac_bringup.bag_recorder', True),
 }
@@ -136,6 +137,10 @@ def run_params(args, nodes: list[str]) -> dict:
     for d in drivers:
         node(d)['world_file'] = world          # each driver process builds a replica
     node('evaluator').update(world_file=world, output_dir=str(args.out.resolve()))
+    if 'occupancy_grid' in nodes:
+        mapping = node('occupancy_grid')
+        mapping.setdefault('map_path', str(args.out.resolve() / 'map'))
+        mapping['resume'] = True       # a restarted node picks its map up again
     if args.program is not None:
         node('scripted_driver')['program'] = [s.strip() for s in args.program.split(';')
                                               if s.strip()]
@@ -180,6 +185,8 @@ def main(argv=None) -> int:
         if args.world is not None and not args.world.exists():
             raise BringupError(f'{args.world}: no such world file')
         args.out.mkdir(parents=True, exist_ok=True)
+        for stale in args.out.glob('map*.[yp][ag][m]*'):     # an earlier run's map
+            stale.unlink()
         params = run_params(args, nodes)
     except BringupError as err:
         print(f'robovac-bringup: {err}', file=sys.stderr)
@@ -194,11 +201,14 @@ def main(argv=None) -> int:
 
 
 def _ensure_metrics(args) -> None:
-    """The evaluator writes metrics.json when it stops; score here if it could not."""
+    """The evaluator writes metrics.json when it stops; score here if it could not, or
+    if the mapping node saved its map after that."""
     if not (args.out / 'ground_truth.csv').exists():
         return
     metrics = args.out / 'metrics.json'
-    if metrics.exists() and metrics.stat().st_mtime >= (args.out / 'ground_truth.csv').stat().st_mtime:
+    inputs = [args.out / 'ground_truth.csv', args.out / 'map.yaml']
+    newest = max(p.stat().st_mtime for p in inputs if p.exists())
+    if metrics.exists() and metrics.stat().st_mtime >= newest:
         return
     from robovac_sim.run_record import evaluate_dir
     from robovac_sim.world_spec import load_world

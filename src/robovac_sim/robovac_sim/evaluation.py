@@ -417,6 +417,55 @@ def to_frame(xs, ys, origin_pose) -> tuple[np.ndarray, np.ndarray]:
     return c * dx + s * dy, -s * dx + c * dy
 
 
+MAP_FREE_MAX = 25          # map_server's free_thresh 0.25: a cell this low is free
+MAP_OCCUPIED_MIN = 65      # occupied_thresh 0.65
+MAP_BAND_M = 0.10          # true occupied cells: within this of the free floor (a sonar
+#                            sees the faces of walls and furniture, not their insides)
+
+
+def map_metrics(raster: FloorRaster, occupancy, resolution: float, origin_xy,
+                odom_origin: Sequence[float]) -> dict:
+    """A robot's map (odom frame, nav_msgs layout, -1 / 0..100) against the world.
+
+    The map is sampled at the raster's cell centres moved into the odom frame, whose
+    world pose is ``odom_origin``. map_iou is the IoU of both classes together:
+    (|free agreed| + |occupied agreed|) / (|free in either| + |occupied in either|),
+    with true free = the free floor and true occupied = non-free cells within
+    MAP_BAND_M of it. The mapped free area counts every free cell of the map, so free
+    cells beyond the walls count against it.
+    """
+    occ = np.asarray(occupancy)
+    if occ.ndim != 2 or not np.issubdtype(occ.dtype, np.integer):
+        raise EvaluationError(f"the map must be a 2-D integer grid, got {occ.dtype} {occ.shape}")
+    cx, cy = raster.cell_centres()
+    ox, oy = to_frame(cx.ravel(), cy.ravel(), odom_origin)
+    col = np.floor((ox - origin_xy[0]) / resolution).astype(int)
+    row = np.floor((oy - origin_xy[1]) / resolution).astype(int)
+    inside = (row >= 0) & (row < occ.shape[0]) & (col >= 0) & (col < occ.shape[1])
+    sampled = np.full(ox.shape, -1, dtype=np.int16)
+    sampled[inside] = occ[row[inside], col[inside]]
+    sampled = sampled.reshape(raster.shape)
+    mapped_free = (sampled >= 0) & (sampled <= MAP_FREE_MAX)
+    mapped_occupied = sampled >= MAP_OCCUPIED_MIN
+    true_free = np.asarray(raster.free)
+    near_free = ndimage.distance_transform_edt(~true_free) * raster.resolution <= MAP_BAND_M
+    true_occupied = ~true_free & near_free
+    agreed = np.count_nonzero(mapped_free & true_free) + \
+        np.count_nonzero(mapped_occupied & true_occupied)
+    either = np.count_nonzero(mapped_free | true_free) + \
+        np.count_nonzero(mapped_occupied | true_occupied)
+    mapped_area = float(np.count_nonzero((occ >= 0) & (occ <= MAP_FREE_MAX))) * resolution ** 2
+    true_area = raster.area_m2(true_free)
+    return {
+        "map_iou": agreed / either if either else None,
+        "map_free_iou": (np.count_nonzero(mapped_free & true_free)
+                         / max(1, np.count_nonzero(mapped_free | true_free))),
+        "mapped_free_area_m2": mapped_area,
+        "true_free_area_m2": true_area,
+        "map_area_error_m2": mapped_area - true_area,
+    }
+
+
 def _plain(value: Any) -> Any:
     """Python scalars for JSON; non-finite floats become None."""
     if isinstance(value, np.generic):
@@ -435,6 +484,7 @@ def evaluate_run(
     geometry: RobotGeometry = RobotGeometry(),
     resolution: float = MAX_RESOLUTION_M,
     odom_origin: Optional[Sequence[float]] = None,
+    robot_map: Optional[tuple] = None,
 ) -> dict:
     """All metrics of one run; anything the inputs do not tell is None, never guessed.
 
@@ -482,6 +532,12 @@ def evaluate_run(
         est_xy = np.column_stack([np.asarray(est["x"], float), np.asarray(est["y"], float)])
         ate = ate_rmse(t, np.column_stack([gt_x, gt_y]), est["t"], est_xy)
 
+    mapping = {"map_iou": None, "map_free_iou": None, "mapped_free_area_m2": None,
+               "true_free_area_m2": raster.area_m2(raster.free), "map_area_error_m2": None}
+    if robot_map is not None and (odom_origin is not None or has_samples):
+        origin = odom_origin if odom_origin is not None else (x[0], y[0], yaw[0])
+        mapping = map_metrics(raster, robot_map[0], robot_map[1], robot_map[2], origin)
+
     battery_min = reported("battery_min_pct")
     if battery_min is None and "battery_pct" in gt and len(gt["battery_pct"]) > 0:
         battery_min = float(np.min(gt["battery_pct"]))
@@ -512,6 +568,7 @@ def evaluate_run(
         "falls": count_falls(spec, x, y, yaw, geometry) if has_samples else None,
         "room_exits": count_room_exits(spec, x, y) if has_samples else None,
         "ate_rmse_m": ate,
+        **mapping,
         "dirt_grains_total": grains_total,
         "dirt_grains_removed": grains_removed,
         "battery_min_pct": battery_min,

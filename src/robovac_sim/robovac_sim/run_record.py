@@ -96,6 +96,17 @@ def robot_geometry() -> evaluation.RobotGeometry:
         height_m=ROBOT.height_m)
 
 
+def read_robot_map(yaml_path: Path):
+    """(occupancy, resolution, origin_xy) of the map the occupancy_grid node saved, or
+    None. map_server files are read with robovac_mapping's reader, imported here only:
+    the mapping package depends on this one, not the other way round."""
+    if not Path(yaml_path).exists():
+        return None
+    from robovac_mapping.map_io import load_map
+    occupancy, resolution, origin = load_map(yaml_path)
+    return occupancy, resolution, origin[:2]
+
+
 def evaluate_dir(spec: WorldSpec, out: Path, resolution: float = 0.02) -> dict:
     """Score the run recorded in ``out`` and write ``out/metrics.json``.
 
@@ -129,6 +140,7 @@ def evaluate_dir(spec: WorldSpec, out: Path, resolution: float = 0.02) -> dict:
         gt = {c: np.zeros(0) for c in ('t', 'x', 'y', 'yaw', 'vacuum')}
     origin = (gt['x'][0], gt['y'][0], gt['yaw'][0]) if len(gt['t']) else None
     metrics = evaluation.evaluate_run(spec, gt, est, reported, geometry=robot_geometry(),
-                                      resolution=resolution, odom_origin=origin)
+                                      resolution=resolution, odom_origin=origin,
+                                      robot_map=read_robot_map(out / 'map.yaml'))
     (out / 'metrics.json').write_text(json.dumps(metrics, indent=2, sort_keys=True))
     return metrics

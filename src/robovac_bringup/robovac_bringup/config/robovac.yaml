@@ -48,7 +48,55 @@ ukf:
     wheel_speed_noise_std: 0.02   # m/s
     gyro_bias_walk: 0.0005        # rad/s/sqrt(s): the bias state's random walk
     gyro_bias_init_std: 0.005     # rad/s left after the start-up calibration
+    gyro_scale_std: 0.02          # prior of the gyro's scale error (fraction)
+    wheel_curvature_std: 0.05     # rad/m: prior of the wheels' curvature error
+    wheel_slip_per_sqrt_m: 0.005  # rad/sqrt(m): wheel heading error growth per travel
+    wheel_turn_slip_per_sqrt_rad: 0.01   # rad/sqrt(rad): ... per turn
     mahalanobis_gate: 0.0         # 0: off
+
+occupancy_grid:
+  ros__parameters:
+    publish_period_s: 1.0         # wall s between /map and /coverage_map
+    save_period_s: 5.0            # wall s between saves to map_path (bringup: <run>/map)
+    load_map: ''                  # a map_server YAML to start from
+    resume: false                 # start from map_path if saved (bringup: true)
+    grid:
+      resolution_m: 0.05
+      initial_width_m: 8.0        # grows on demand
+      initial_height_m: 8.0
+      growth_chunk_m: 2.0
+      max_extent_m: 200.0
+      l_min: -3.5                 # clamps: the map can change its mind
+      l_max: 3.5
+      prior_prob: 0.5
+      occupied_thresh: 0.65
+      free_thresh: 0.25
+    sonar_model:                  # eqs 3.47-3.51
+      fov_rad: 0.5236
+      min_range_m: 0.02
+      max_range_m: 4.0
+      d1_m: 0.05
+      d2_m: 0.10
+      d3_m: 0.15
+      l_occ: 0.85
+      l_free: -0.4
+      prior_prob: 0.5
+      angle_sigma_rad: 0.2
+      no_echo_range_m: 1.5        # a missing echo clears this far ...
+      no_echo_weight: 0.2         # ... this weakly (a grazing wall returns nothing)
+      consensus: true             # false: the raw eq 3.47 model
+    mapper:
+      drop_threshold_m: 0.06      # cliff reading beyond this (floor at 0.03) is a drop
+      cliff_confirm_readings: 2
+      drop_radius_m: 0.05
+      brush_width_m: 0.24
+      brush_depth_m: 0.04
+    mounts:                       # base_link, m and rad (robovac_sim.robot_geometry)
+      sonar_left: {x: 0.114907, y: 0.096418, yaw: 0.698132}
+      sonar_center: {x: 0.15, y: 0.0, yaw: 0.0}
+      sonar_right: {x: 0.114907, y: -0.096418, yaw: -0.698132}
+      cliff_left: {x: 0.11, y: 0.1175}
+      cliff_right: {x: 0.11, y: -0.1175}
 
 evaluator:
   ros__parameters:
