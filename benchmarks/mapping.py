@@ -70,7 +70,8 @@ WORLDS = {
 }
 SEEDS = (0, 1, 2)
 MODELS = {
-    'raw': SonarModelConfig(consensus=False, no_echo_weight=1.0, no_echo_range_m=4.0),
+    'raw': SonarModelConfig(consensus=False, shadow_prob=0.0, no_echo_weight=1.0,
+                            no_echo_range_m=4.0),
     'improved': SonarModelConfig(),
 }
 GT_MODEL = 'improved'                    # the model also replayed on ground-truth poses

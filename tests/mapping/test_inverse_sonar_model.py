@@ -12,7 +12,7 @@ from robovac_mapping.inverse_sonar_model import SonarInverseModel, SonarModelCon
 # p_HIGH = 0.8, p_LOW = 0.3, p0 = 0.5, d1 = 0.1, d2 = 0.2, d3 = 0.4, sigma = 0.1.
 HAND = SonarModelConfig(l_occ=math.log(0.8 / 0.2), l_free=math.log(0.3 / 0.7),
                         d1_m=0.1, d2_m=0.2, d3_m=0.4, angle_sigma_rad=0.1,
-                        no_echo_range_m=1.0, no_echo_weight=0.5, consensus=False)
+                        no_echo_range_m=1.0, no_echo_weight=0.5, consensus=False, shadow_prob=0.0)
 
 
 def logit(p):
@@ -166,7 +166,7 @@ def _fan(pose, z, n=41):
 def test_consensus_on_an_unknown_map_is_the_raw_model():
     pose = (0.3, 0.2, -1.0)
     cells, _ = _fan(pose, 1.5)
-    raw = SonarInverseModel(SonarModelConfig(consensus=False)).increments(cells, pose, 1.5)
+    raw = SonarInverseModel(SonarModelConfig(consensus=False, shadow_prob=0.0)).increments(cells, pose, 1.5)
     cons = SonarInverseModel(SonarModelConfig(consensus=True))
     np.testing.assert_allclose(cons.increments(cells, pose, 1.5, np.full(len(cells), 0.5)),
                                raw, atol=1e-12)
@@ -177,7 +177,7 @@ def test_consensus_moves_the_echo_off_cells_known_free_and_keeps_the_mass():
     pose = (0.0, 0.0, 0.0)
     cells, phis = _fan(pose, 1.5)
     n = len(phis)
-    raw = SonarInverseModel(SonarModelConfig(consensus=False)).increments(cells, pose, 1.5)
+    raw = SonarInverseModel(SonarModelConfig(consensus=False, shadow_prob=0.0)).increments(cells, pose, 1.5)
     # The left half of the arc was seen through by earlier readings (p = 0.03), the
     # right half is unknown; the free cells are unknown.
     prob = np.full(len(cells), 0.5)
@@ -205,7 +205,7 @@ def test_consensus_gives_a_known_wall_on_the_rim_the_echo():
     rim = np.zeros(len(cells), dtype=bool)
     rim[:n][phis < -0.22] = True
     prob[rim] = 0.97                                     # ... but for the wall at the rim
-    raw = SonarInverseModel(SonarModelConfig(consensus=False)).increments(cells, pose, 1.5)
+    raw = SonarInverseModel(SonarModelConfig(consensus=False, shadow_prob=0.0)).increments(cells, pose, 1.5)
     h = SonarInverseModel().increments(cells, pose, 1.5, prob)
     axis = np.zeros(len(cells), dtype=bool)
     axis[:n][np.abs(phis) < 0.05] = True
@@ -231,3 +231,24 @@ def test_footprint_bbox_holds_every_cell_the_reading_informs(yaw, z):
     # ... and is tight: the informed cells reach within 3 cm of every side.
     assert informed[:, 0].min() - x0 < 0.03 and x1 - informed[:, 0].max() < 0.03
     assert informed[:, 1].min() - y0 < 0.03 and y1 - informed[:, 1].max() < 0.03
+
+
+def test_a_long_multipath_reading_clears_nothing_behind_a_known_wall():
+    """shadow_prob: what lies behind a cell the map is sure of was not seen; a reading
+    that comes back longer than that wall (a multipath bounce) clears only up to it."""
+    xs = np.arange(0.05, 3.0, 0.05)
+    cells = np.stack([xs, np.zeros_like(xs)], axis=-1)       # along the cone's axis
+    prob = np.full(xs.shape, 0.5)
+    wall = np.abs(xs - 1.0) < 0.03
+    prob[wall] = 0.97                                        # a wall the map knows at 1 m
+    pose = (0.0, 0.0, 0.0)
+    shadowed = SonarInverseModel(SonarModelConfig()).increments(cells, pose, 2.5, prob)
+    plain = SonarInverseModel(SonarModelConfig(shadow_prob=0.0)).increments(cells, pose, 2.5,
+                                                                           prob)
+    l0 = 0.0
+    behind = (xs > 1.1) & (xs < 2.4)
+    assert np.all(plain[behind] < l0)                      # without it: cleared past the wall
+    assert np.all(shadowed[behind] == l0)                  # with it: nothing behind the wall
+    assert np.allclose(shadowed[xs < 0.95], plain[xs < 0.95])   # in front: unchanged
+    echo = np.abs(xs - 2.5) < 0.03                         # occupied evidence still lands
+    assert np.all(shadowed[echo] > l0)

@@ -16,8 +16,11 @@ from robovac_mapping.log_odds_grid import (
 )
 from scipy.special import expit, logit
 
-RAW = SonarInverseModel(SonarModelConfig(consensus=False))
-MODEL = SonarInverseModel()
+# eq 3.46's arithmetic, checked against hand-computed numbers of this profile
+PROFILE = dict(d1_m=0.05, d2_m=0.10, d3_m=0.15, l_free=-0.4, angle_sigma_rad=0.2,
+               shadow_prob=0.0)
+RAW = SonarInverseModel(SonarModelConfig(**{**PROFILE, 'consensus': False}))
+MODEL = SonarInverseModel(SonarModelConfig(**PROFILE))
 POSE = (0.0, 0.0, 0.3)
 ALIGNED = (0.025, 0.025, 0.0)          # at a cell centre, the axis along a row of centres
 
@@ -83,8 +86,8 @@ def test_one_reading_adds_h_minus_l0_and_repeats_add():
 
 def test_non_half_prior_subtracts_l0():
     cfg = GridConfig(prior_prob=0.3)
-    model = SonarInverseModel(SonarModelConfig(prior_prob=0.3, l_occ=0.5, l_free=-1.5,
-                                               consensus=False))
+    model = SonarInverseModel(SonarModelConfig(**{**PROFILE, 'prior_prob': 0.3, 'l_occ': 0.5,
+                                                  'l_free': -1.5, 'consensus': False}))
     grid = LogOddsGrid(cfg)
     assert np.all(grid.log_odds == pytest.approx(logit(0.3)))
     grid.integrate_sonar(ALIGNED, 1.0, model)

@@ -152,7 +152,7 @@ def test_with_the_simulators_range_noise():
 
 
 def test_raw_model_paints_phantom_arcs_consensus_removes_them(consensus_run):
-    raw_grid, _ = map_room(SonarModelConfig(consensus=False))
+    raw_grid, _ = map_room(SonarModelConfig(consensus=False, shadow_prob=0.0))
     raw, cons = score(raw_grid), score(consensus_run[0])
     assert raw['wall_found'] >= 0.95                 # the walls are there too ...
     assert raw['phantoms'] > 500, raw                # ... and ~1150 phantom cells (measured)

@@ -54,6 +54,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import minimum_filter1d
 from scipy.special import expit, logit
 
 from robovac_mapping.errors import MappingError
@@ -72,18 +73,23 @@ class SonarModelConfig:
     fov_rad: float = 0.5236          # total cone angle, as in sensor_msgs/Range (30 deg)
     min_range_m: float = 0.02        # closer targets read as min range (HC-SR04)
     max_range_m: float = 4.0         # a reading >= this is "no echo"
-    d1_m: float = 0.05               # half width of the rise: one 5 cm cell, and 2 sigma
-    #                                  of the range noise (3 mm + 1 % of range) at 2.3 m
-    d2_m: float = 0.10               # occupied out to z + d2: an obstacle's thickness
-    d3_m: float = 0.15               # back to the prior at z + d3
+    d1_m: float = 0.04               # half width of the rise: 2 sigma of the range noise
+    #                                  (3 mm + 1 % of range) at 1.7 m
+    d2_m: float = 0.06               # occupied out to z + d2: a sonar sees a surface, and
+    #                                  0.10 thickened every pillar (bench-mapping)
+    d3_m: float = 0.10               # back to the prior at z + d3
     l_occ: float = 0.85              # log-odds of p_HIGH = 0.70
-    l_free: float = -0.4             # log-odds of p_LOW = 0.40: weaker than l_occ, since a
-    #                                  cone sweeps free evidence over walls at its rim
+    l_free: float = -0.8             # log-odds of p_LOW = 0.31 (walls the map is sure of
+    #                                  are shadow-protected, below, so free may be strong)
     prior_prob: float = 0.5          # p0: no information
-    angle_sigma_rad: float = 0.2     # eq 3.50's sigma: the rim (15 deg) keeps 43 %
+    angle_sigma_rad: float = 0.25    # eq 3.50's sigma: the rim (15 deg) keeps 58 %
     no_echo_range_m: float = 1.5     # a missing echo clears this far ...
     no_echo_weight: float = 0.2      # ... with this fraction of the free evidence (0: off)
     consensus: bool = True           # share the arc's occupied evidence by the map's belief
+    shadow_prob: float = 0.9         # free evidence stops behind cells this sure to be
+    #                                  occupied (0: off): a long multipath echo has
+    #                                  passed a wall the map knows, it did not see past it
+    shadow_bin_rad: float = 0.02     # bearing bins of the shadow test
 
     def __post_init__(self):
         for name in ('fov_rad', 'max_range_m', 'd1_m', 'd2_m', 'd3_m', 'angle_sigma_rad'):
@@ -113,6 +119,12 @@ class SonarModelConfig:
                                f'got {self.no_echo_range_m}')
         if not 0.0 <= self.no_echo_weight <= 1.0:
             raise MappingError(f'no_echo_weight must be in [0, 1], got {self.no_echo_weight}')
+        if not (self.shadow_prob == 0.0 or 0.5 < self.shadow_prob < 1.0):
+            raise MappingError(f'shadow_prob must be 0 (off) or in (0.5, 1), got '
+                               f'{self.shadow_prob}')
+        if not (math.isfinite(self.shadow_bin_rad) and 0.0 < self.shadow_bin_rad < self.fov_rad):
+            raise MappingError(f'shadow_bin_rad must be in (0, fov_rad), got '
+                               f'{self.shadow_bin_rad}')
         if not isinstance(self.consensus, bool):
             raise MappingError(f'consensus must be a bool, got {self.consensus!r}')
 
@@ -213,13 +225,37 @@ class SonarInverseModel:
         s = self.angle_weight(phi)
         p = self.range_probability(r, z)
         h = logit(self.p0 + s * (p - self.p0))
-        if self.config.consensus and occupancy_prob is not None and self.classify(z)[0]:
-            prob = np.asarray(occupancy_prob, dtype=float)
-            if prob.shape != h.shape:
-                raise MappingError(f'occupancy_prob has shape {prob.shape}, '
-                                   f'the cells {h.shape}')
+        if occupancy_prob is None:
+            return h
+        prob = np.asarray(occupancy_prob, dtype=float)
+        if prob.shape != h.shape:
+            raise MappingError(f'occupancy_prob has shape {prob.shape}, the cells {h.shape}')
+        if self.config.shadow_prob > 0.0:
+            h = self._shadow(h, prob, r, phi)
+        if self.config.consensus and self.classify(z)[0]:
             h = self._consensus(h, prob)
         return h
+
+    def _shadow(self, h, prob, r, phi):
+        """No free evidence behind a cell the map is sure is occupied, bearing by bearing:
+        what lies behind a known wall was not seen, whatever range came back (a long
+        reading there is a multipath bounce). Occupied evidence still lands, so a real
+        wall behind an early phantom arc is still found, and consensus then moves the
+        arc's mass onto it."""
+        inside = np.abs(phi) <= self.half_fov
+        walls = inside & (prob >= self.config.shadow_prob)
+        if not np.any(walls):
+            return h
+        n_bins = int(math.ceil(self.config.fov_rad / self.config.shadow_bin_rad))
+        bins = np.clip(((phi + self.half_fov) / self.config.shadow_bin_rad).astype(int),
+                       0, n_bins - 1)
+        nearest = np.full(n_bins, np.inf)
+        np.minimum.at(nearest, bins[walls], r[walls])
+        nearest = minimum_filter1d(nearest, size=3, mode='nearest')   # close gaps in a wall
+        behind = inside & (r > nearest[bins] + self.config.d1_m) & (h < self.l0)
+        out = h.copy()
+        out[behind] = self.l0
+        return out
 
     def _consensus(self, h: np.ndarray, prob: np.ndarray) -> np.ndarray:
         """Share the arc's occupied log-odds mass by eq 3.47-3.51's weight times the odds

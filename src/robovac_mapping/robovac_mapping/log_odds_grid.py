@@ -192,7 +192,8 @@ class LogOddsGrid:
         self.ensure_contains(*box)
         rows, cols = self._window(box)
         window = self._l[rows, cols]                       # a view: updated in place
-        prob = expit(window) if model.config.consensus else None
+        uses_map = model.config.consensus or model.config.shadow_prob > 0.0
+        prob = expit(window) if uses_map else None
         inc = model.increments(self._centres(rows, cols), sensor_pose, z, prob) - self.l0
         inc[self._drop[rows, cols]] = 0.0                  # drops are sticky
         touched = inc != 0.0

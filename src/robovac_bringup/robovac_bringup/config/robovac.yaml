@@ -75,16 +75,18 @@ occupancy_grid:
       fov_rad: 0.5236
       min_range_m: 0.02
       max_range_m: 4.0
-      d1_m: 0.05
-      d2_m: 0.10
-      d3_m: 0.15
+      d1_m: 0.04
+      d2_m: 0.06
+      d3_m: 0.10
       l_occ: 0.85
-      l_free: -0.4
+      l_free: -0.8
       prior_prob: 0.5
-      angle_sigma_rad: 0.2
+      angle_sigma_rad: 0.25
       no_echo_range_m: 1.5        # a missing echo clears this far ...
       no_echo_weight: 0.2         # ... this weakly (a grazing wall returns nothing)
-      consensus: true             # false: the raw eq 3.47 model
+      consensus: true             # false (with shadow_prob 0): the raw eq 3.47 model
+      shadow_prob: 0.9            # no free evidence behind cells this sure to be occupied
+      shadow_bin_rad: 0.02
     mapper:
       drop_threshold_m: 0.06      # cliff reading beyond this (floor at 0.03) is a drop
       cliff_confirm_readings: 2
