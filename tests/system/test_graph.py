@@ -230,6 +230,7 @@ def test_the_map_is_published_saved_scored_and_survives_a_restart(wall_run):
     assert np.count_nonzero(after >= 0) > len(rows)      # and it went on mapping
     metrics = run.metrics()
     assert metrics['mapped_free_area_m2'] > 0.3 and metrics['true_free_area_m2'] > 5
+    assert (run.out / 'map.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'   # the picture
     assert metrics['map_iou'] is not None and 0.0 < metrics['map_iou'] <= 1.0
 
 

@@ -197,7 +197,20 @@ def main(argv=None) -> int:
     runner = run_single_process if args.single_process else run_processes
     code = runner(args, nodes, params_file, child_env())
     _ensure_metrics(args)
+    _render_map(args)
     return code
+
+
+def _render_map(args) -> None:
+    """map.png of the run: the saved map, the cleaned cells and both paths."""
+    if not (args.out / 'map.yaml').exists():
+        return
+    from robovac_mapping.map_image import main as map_image
+    try:
+        map_image([str(args.out), '-o', str(args.out / 'map.png')])
+    except SystemExit as err:          # a picture is not worth failing the run for
+        if err.code not in (0, None):
+            print(f'robovac-bringup: no map.png: {err}', file=sys.stderr)
 
 
 def _ensure_metrics(args) -> None:

@@ -29,7 +29,7 @@ from enum import IntEnum
 import numpy as np
 
 from robovac_mapping.errors import MappingError
-from robovac_mapping.inverse_sonar_model import wrap_angle
+from robovac_mapping.inverse_sonar_model import as_pose, wrap_angle
 from robovac_mapping.log_odds_grid import FREE, OCCUPIED, UNKNOWN, LogOddsGrid
 
 
@@ -93,7 +93,7 @@ class CoverageMap:
         """Mark the cells under the brush moving from pose_from to pose_to ((x, y, yaw) of
         base_link, odom frame; the caller calls this only while the vacuum is on).
         Returns the number of cells newly cleaned."""
-        a, b = _pose(pose_from, 'pose_from'), _pose(pose_to, 'pose_to')
+        a, b = as_pose(pose_from, 'pose_from'), as_pose(pose_to, 'pose_to')
         for name, v in (('brush_width_m', brush_width_m), ('brush_depth_m', brush_depth_m)):
             if not (math.isfinite(v) and v > 0.0):
                 raise MappingError(f'{name} must be finite and > 0, got {v!r}')
@@ -187,12 +187,3 @@ class CoverageMap:
 def _lerp(a, b, dyaw, t):
     return (a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * dyaw)
 
-
-def _pose(pose, name):
-    try:
-        x, y, yaw = (float(v) for v in pose)
-    except (TypeError, ValueError) as exc:
-        raise MappingError(f'{name} must be (x, y, yaw), got {pose!r}') from exc
-    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(yaw)):
-        raise MappingError(f'{name} must be finite, got {pose!r}')
-    return x, y, yaw

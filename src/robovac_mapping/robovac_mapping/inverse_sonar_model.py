@@ -214,7 +214,7 @@ class SonarInverseModel:
         centres = np.asarray(cell_centres_xy, dtype=float)
         if centres.shape[-1:] != (2,):
             raise MappingError(f'cell_centres_xy must have shape (..., 2), got {centres.shape}')
-        x, y, yaw = _pose(sensor_pose)
+        x, y, yaw = as_pose(sensor_pose)
         cos, sin = math.cos(yaw), math.sin(yaw)
         dx = centres[..., 0] - x
         dy = centres[..., 1] - y
@@ -231,17 +231,18 @@ class SonarInverseModel:
         if prob.shape != h.shape:
             raise MappingError(f'occupancy_prob has shape {prob.shape}, the cells {h.shape}')
         if self.config.shadow_prob > 0.0:
-            h = self._shadow(h, prob, r, phi)
+            h = self._shadow(h, prob, r, phi, z)
         if self.config.consensus and self.classify(z)[0]:
             h = self._consensus(h, prob)
         return h
 
-    def _shadow(self, h, prob, r, phi):
+    def _shadow(self, h, prob, r, phi, z):
         """No free evidence behind a cell the map is sure is occupied, bearing by bearing:
         what lies behind a known wall was not seen, whatever range came back (a long
         reading there is a multipath bounce). Occupied evidence still lands, so a real
         wall behind an early phantom arc is still found, and consensus then moves the
-        arc's mass onto it."""
+        arc's mass onto it; only when known walls close the whole cone well short of the
+        echo is its arc dropped too (no direct path led there)."""
         inside = np.abs(phi) <= self.half_fov
         walls = inside & (prob >= self.config.shadow_prob)
         if not np.any(walls):
@@ -252,7 +253,9 @@ class SonarInverseModel:
         nearest = np.full(n_bins, np.inf)
         np.minimum.at(nearest, bins[walls], r[walls])
         nearest = minimum_filter1d(nearest, size=3, mode='nearest')   # close gaps in a wall
-        behind = inside & (r > nearest[bins] + self.config.d1_m) & (h < self.l0)
+        behind = inside & (r > nearest[bins] + self.config.d1_m)
+        if not np.all(nearest + self.config.d3_m < z):
+            behind &= h < self.l0       # the echo may have come past the walls: keep its arc
         out = h.copy()
         out[behind] = self.l0
         return out
@@ -279,7 +282,7 @@ class SonarInverseModel:
         reach = self.reach(z)
         if reach <= 0.0:
             return None
-        x, y, yaw = _pose(sensor_pose)
+        x, y, yaw = as_pose(sensor_pose)
         angles = [yaw - self.half_fov, yaw + self.half_fov]
         # The circle's extreme points (0, 90, 180, 270 deg) that lie inside the sector.
         for k in range(4):
@@ -291,11 +294,12 @@ class SonarInverseModel:
         return min(xs), min(ys), max(xs), max(ys)
 
 
-def _pose(pose):
+def as_pose(pose, name: str = 'sensor_pose') -> tuple[float, float, float]:
+    """(x, y, yaw) as floats, or a MappingError naming ``name``."""
     try:
         x, y, yaw = (float(v) for v in pose)
     except (TypeError, ValueError) as exc:
-        raise MappingError(f'sensor_pose must be (x, y, yaw), got {pose!r}') from exc
+        raise MappingError(f'{name} must be (x, y, yaw), got {pose!r}') from exc
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(yaw)):
-        raise MappingError(f'sensor_pose must be finite, got {pose!r}')
+        raise MappingError(f'{name} must be finite, got {pose!r}')
     return x, y, yaw

@@ -40,6 +40,19 @@ FREE = 0
 OCCUPIED = 100
 
 
+def as_occupancy(occupancy) -> np.ndarray:
+    """A 2-D integer grid of -1 / 0..100 as int16, or a MappingError saying what is off."""
+    occ = np.asarray(occupancy)
+    if occ.ndim != 2 or occ.size == 0:
+        raise MappingError(f'occupancy must be a non-empty 2-D array, got shape {occ.shape}')
+    if not np.issubdtype(occ.dtype, np.integer):
+        raise MappingError(f'occupancy must be integer (int8), got {occ.dtype}')
+    occ = occ.astype(np.int16)
+    if np.any((occ < UNKNOWN) | (occ > OCCUPIED)):
+        raise MappingError('occupancy values must be -1 or 0..100')
+    return occ
+
+
 @dataclass(frozen=True)
 class GridConfig:
     """Size, clamps and export thresholds of the grid. Metres and log-odds."""
@@ -268,14 +281,7 @@ class LogOddsGrid:
                 raise MappingError(f'the grid is axis-aligned in odom: origin yaw must be 0, '
                                    f'got {origin_xy[2]}')
             origin_xy = origin_xy[:2]
-        occ = np.asarray(occupancy)
-        if occ.ndim != 2 or occ.size == 0:
-            raise MappingError(f'occupancy must be a non-empty 2-D array, got shape {occ.shape}')
-        if not np.issubdtype(occ.dtype, np.integer):
-            raise MappingError(f'occupancy must be integer (int8), got {occ.dtype}')
-        occ = occ.astype(np.int16)
-        if np.any((occ < UNKNOWN) | (occ > OCCUPIED)):
-            raise MappingError('occupancy values must be -1 or 0..100')
+        occ = as_occupancy(occupancy)
         config = GridConfig() if config is None else config
         ny, nx = occ.shape
         resolution = float(resolution)

@@ -34,7 +34,7 @@ import numpy as np
 import yaml
 
 from robovac_mapping.errors import MappingError
-from robovac_mapping.log_odds_grid import OCCUPIED, UNKNOWN
+from robovac_mapping.log_odds_grid import OCCUPIED, UNKNOWN, as_occupancy
 
 MODES = ('trinary', 'scale', 'raw')
 TRINARY_FREE, TRINARY_OCCUPIED, TRINARY_UNKNOWN = 254, 0, 205
@@ -50,7 +50,7 @@ def save_map(stem_path, occupancy_int8, resolution: float, origin_xy_yaw, mode: 
     ``origin_xy_yaw`` the world pose of cell (0, 0)'s lower-left corner. In ``trinary``
     mode the thresholds decide which values are written as free / occupied.
     """
-    occ = _check_occupancy(occupancy_int8)
+    occ = as_occupancy(occupancy_int8)
     resolution = float(resolution)
     if not (math.isfinite(resolution) and resolution > 0.0):
         raise MappingError(f'resolution must be finite and > 0, got {resolution}')
@@ -123,18 +123,6 @@ def load_map(yaml_path):
 
 
 # ---------------------------------------------------------------------- helpers
-
-def _check_occupancy(occupancy) -> np.ndarray:
-    occ = np.asarray(occupancy)
-    if occ.ndim != 2 or occ.size == 0:
-        raise MappingError(f'occupancy must be a non-empty 2-D array, got shape {occ.shape}')
-    if not np.issubdtype(occ.dtype, np.integer):
-        raise MappingError(f'occupancy must be integer (int8), got {occ.dtype}')
-    occ = occ.astype(np.int16)
-    if np.any((occ < UNKNOWN) | (occ > OCCUPIED)):
-        raise MappingError('occupancy values must be -1 or 0..100')
-    return occ
-
 
 def _origin(value, where):
     try:
