@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 from robovac_localization.models import (
+    BA,
     BG,
     D_W,
     DIM_X,
@@ -54,8 +55,8 @@ def _state(x=0.0, y=0.0, th=0.0, v=0.0, w=0.0, bg=0.0, sg=0.0, kw=0.0, s_win=0.0
 # ----------------------------------------------------------------------------- motion
 
 def test_state_layout():
-    assert DIM_X == 10
-    assert (X, Y, TH, V, W, BG, SG, KW, S_WIN, D_W) == tuple(range(10))
+    assert DIM_X == 11
+    assert (X, Y, TH, V, W, BG, SG, KW, S_WIN, D_W, BA) == tuple(range(11))
 
 
 def test_motion_matches_eqs_3_15_to_3_19_by_hand():

@@ -1,7 +1,7 @@
 """Process and measurement models of the seed's double UKF (section 3.2.1).
 
-State x = [x, y, theta, v, omega, b_g, s_g, k_w, s_win, d_w] in the odom frame
-(REP-103): the seed's five states, three constants of the sensors that the two filters
+State x = [x, y, theta, v, omega, b_g, s_g, k_w, s_win, d_w, b_a] in the odom frame
+(REP-103): the seed's five states, four errors of the sensors that the two filters
 can calibrate against each other, because each one is measured better by the other
 sensor, and two states of the wheels' measurement:
 
@@ -14,6 +14,10 @@ sensor, and two states of the wheels' measurement:
 * k_w, the wheels' curvature error (rad/m): unequal wheel radii make straight wheel
   odometry curve, by 0.01-0.05 rad per metre in the benchmark's runs. The wheels
   read omega + k_w v; driving straight with a calibrated gyro makes it observable.
+* b_a, the accelerometer's forward offset. Once the robot has moved, its body rocks
+  onto a caster and gravity leaks into the forward axis by about 0.5 m/s^2 (the
+  start-up calibration saw it level); the wheels' speed makes it observable. It walks
+  fast (0.1 m/s^2/sqrt(s)) because the tilt changes with every start and stop.
 * s_win, the distance since the last slow step. The encoders measure the mean speed
   over the 0.25 s window, not the speed at its end (a lag of 0.125 s that a turn's
   sharp start turns into a false scale error); the accumulator lets the slow filter
@@ -35,8 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-X, Y, TH, V, W, BG, SG, KW, S_WIN, D_W = range(10)
-DIM_X = 10
+X, Y, TH, V, W, BG, SG, KW, S_WIN, D_W, BA = range(11)
+DIM_X = 11
 
 
 class LocalizationConfigError(ValueError):
@@ -69,6 +73,8 @@ class LocalizationConfig:
     wheel_curvature_std: float = 0.05   # rad/m: prior of the wheels' curvature error
     wheel_slip_per_sqrt_m: float = 0.005        # rad/sqrt(m): wheel heading error per travel
     wheel_turn_slip_per_sqrt_rad: float = 0.01  # rad/sqrt(rad): ... per turn
+    accel_bias_init_std: float = 0.3    # m/s^2: the forward axis's offset once moving
+    accel_bias_walk: float = 0.1        # m/s^2/sqrt(s): how fast it changes (the body rocks)
     mahalanobis_gate: float = 0.0       # reject innovations beyond this (0: off)
     alpha: float = 1.0                  # Merwe scaled sigma points (lambda = 0: no
                                         # negative centre weight, which broke P at 0.1)
@@ -81,7 +87,8 @@ class LocalizationConfig:
                      'process_yaw_accel_std', 'process_pose_std', 'wheel_speed_noise_std',
                      'gyro_bias_walk', 'gyro_bias_init_std', 'gyro_scale_std',
                      'wheel_curvature_std', 'wheel_slip_per_sqrt_m',
-                     'wheel_turn_slip_per_sqrt_rad', 'alpha')
+                     'wheel_turn_slip_per_sqrt_rad', 'accel_bias_init_std',
+                     'accel_bias_walk', 'alpha')
         for name in positives:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -117,7 +124,7 @@ def motion(x: np.ndarray, dt: float, accel_x: float = 0.0) -> np.ndarray:
     window accumulators integrate the same v and omega."""
     heading = x[TH] + x[W] * dt
     out = np.array(x, dtype=float, copy=True)
-    out[V] = x[V] + accel_x * dt
+    out[V] = x[V] + (accel_x - x[BA]) * dt
     out[X] = x[X] + x[V] * dt * math.cos(heading)
     out[Y] = x[Y] + x[V] * dt * math.sin(heading)
     out[TH] = wrap(heading)
@@ -191,7 +198,8 @@ def initial_covariance(config: LocalizationConfig) -> np.ndarray:
     """Docked at the odom origin, standing still, with the calibration's residual bias
     and the datasheet spread of the two scale errors."""
     return np.diag([1e-6, 1e-6, 1e-6, 1e-4, 1e-4, config.gyro_bias_init_std ** 2,
-                    config.gyro_scale_std ** 2, config.wheel_curvature_std ** 2, 1e-12, 1e-12])
+                    config.gyro_scale_std ** 2, config.wheel_curvature_std ** 2, 1e-12, 1e-12,
+                    config.accel_bias_init_std ** 2])
 
 
 def process_noise(config: LocalizationConfig, dt: float, x=None) -> np.ndarray:
@@ -206,6 +214,7 @@ def process_noise(config: LocalizationConfig, dt: float, x=None) -> np.ndarray:
         q[D_W, D_W] = (config.wheel_slip_per_sqrt_m ** 2 * abs(x[V]) +
                        config.wheel_turn_slip_per_sqrt_rad ** 2 * abs(x[W])) * dt
     q[D_W, D_W] += 1e-12
+    q[BA, BA] = config.accel_bias_walk ** 2 * dt
     q[V, V] = (config.process_accel_std * dt) ** 2
     q[W, W] = (config.process_yaw_accel_std * dt) ** 2
     return q
