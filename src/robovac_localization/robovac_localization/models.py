@@ -72,7 +72,7 @@ class LocalizationConfig:
     gyro_scale_std: float = 0.02        # fraction: prior of the gyro's scale error
     wheel_curvature_std: float = 0.05   # rad/m: prior of the wheels' curvature error
     wheel_slip_per_sqrt_m: float = 0.005        # rad/sqrt(m): wheel heading error per travel
-    wheel_turn_slip_per_sqrt_rad: float = 0.01  # rad/sqrt(rad): ... per turn
+    wheel_turn_slip_per_sqrt_rad: float = 0.02  # rad/sqrt(rad): ... per turn
     accel_bias_init_std: float = 0.3    # m/s^2: the forward axis's offset once moving
     accel_bias_walk: float = 0.1        # m/s^2/sqrt(s): how fast it changes (the body rocks)
     mahalanobis_gate: float = 0.0       # reject innovations beyond this (0: off)

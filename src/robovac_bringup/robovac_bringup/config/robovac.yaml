@@ -51,7 +51,7 @@ ukf:
     gyro_scale_std: 0.02          # prior of the gyro's scale error (fraction)
     wheel_curvature_std: 0.05     # rad/m: prior of the wheels' curvature error
     wheel_slip_per_sqrt_m: 0.005  # rad/sqrt(m): wheel heading error growth per travel
-    wheel_turn_slip_per_sqrt_rad: 0.01   # rad/sqrt(rad): ... per turn
+    wheel_turn_slip_per_sqrt_rad: 0.02   # rad/sqrt(rad): ... per turn
     accel_bias_init_std: 0.3      # m/s^2: the accelerometer's forward offset once moving
     accel_bias_walk: 0.1          # m/s^2/sqrt(s): it changes as the body rocks on its casters
     mahalanobis_gate: 0.0         # 0: off
