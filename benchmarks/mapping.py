@@ -57,6 +57,7 @@ from robovac_sim.evaluation import (
     FloorRaster,
     map_metrics,
 )
+from robovac_sim.nodes.conversions import stamp_s, yaw_of
 from robovac_sim.run_record import read_robot_map
 from robovac_sim.scripted_program import parse_program
 from robovac_sim.world_spec import load_world
@@ -152,14 +153,6 @@ def build_missions(quick: bool) -> list[Mission]:
 # ----------------------------------------------------------------------- replay
 
 
-def yaw_of(q) -> float:
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
-def stamp_s(msg) -> float:
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-
-
 def read_events(bag: Path) -> list[tuple]:
     """The bag's mapping inputs in bag-time order: (kind, stamp s, name, value) with kind
     pose (value x, y, yaw of the UKF), sonar or cliff (value the range) or vacuum."""
@@ -170,14 +163,14 @@ def read_events(bag: Path) -> list[tuple]:
     for topic, _, msg in bag_messages(bag, topics):
         if topic == '/odometry/filtered':
             p = msg.pose.pose
-            events.append(('pose', stamp_s(msg), '',
+            events.append(('pose', stamp_s(msg.header.stamp), '',
                            (float(p.position.x), float(p.position.y), yaw_of(p.orientation))))
         elif topic == '/vacuum':
             events.append(('vacuum', math.nan, '', bool(msg.data)))
         else:
             kind = topic.split('/')[1]
             name = msg.header.frame_id.removeprefix(f'{kind}_')
-            events.append((kind, stamp_s(msg), name, float(msg.range)))
+            events.append((kind, stamp_s(msg.header.stamp), name, float(msg.range)))
     return events
 
 

@@ -4,17 +4,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry
+from robovac_sim.nodes.conversions import stamp_s, time_msg  # noqa: F401 (the node's)
 
 from .models import TH, V, W, X, Y
 
 UNKNOWN_VARIANCE = 1e6      # z, roll, pitch: not estimated (planar robot)
 JOINTS = ('left_wheel_joint', 'right_wheel_joint')
-
-
-def stamp_s(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 def imu_sample(msg) -> tuple[float, float]:
@@ -29,11 +25,6 @@ def wheel_sample(msg) -> tuple[float, float] | None:
         return float(msg.position[i]), float(msg.position[j])
     except (ValueError, IndexError):
         return None
-
-
-def time_msg(t: float) -> Time:
-    ns = int(round(t * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 def odometry_msg(t: float, state: np.ndarray, cov: np.ndarray | None, frame: str = 'odom',

@@ -1,27 +1,15 @@
 """ROS messages <-> the mapping core's numbers (no node logic here)."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
-from builtin_interfaces.msg import Time
 from nav_msgs.msg import OccupancyGrid
-
-
-def stamp_s(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def time_msg(t: float) -> Time:
-    sec = math.floor(t)
-    return Time(sec=sec, nanosec=round((t - sec) * 1e9) % 1_000_000_000)
+from robovac_sim.nodes.conversions import stamp_s, time_msg, yaw_of  # noqa: F401 (the node's)
 
 
 def pose_of(odometry) -> tuple[float, float, float]:
     """(x, y, yaw) of a nav_msgs/Odometry in its frame (planar: yaw from the quaternion)."""
-    p, q = odometry.pose.pose.position, odometry.pose.pose.orientation
-    yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-    return float(p.x), float(p.y), yaw
+    p = odometry.pose.pose.position
+    return float(p.x), float(p.y), yaw_of(odometry.pose.pose.orientation)
 
 
 def sensor_name(frame_id: str, prefix: str) -> str:
