@@ -25,7 +25,6 @@ import json
 import math
 import sys
 import timeit
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -39,10 +38,10 @@ from lockstep_runs import (
     driven_clearance,
     fmt,
     gotos,
-    jsonable,
     read_ground_truth,
     simulate_and_score,
     to_odom,
+    write_results,
 )
 from robovac_localization.double_ukf import DoubleUkf, FastOnlyUkf, SlowOnlyUkf
 from robovac_localization.localizer import ESTIMATORS, Localizer, Sample
@@ -358,10 +357,7 @@ def main(argv=None) -> int:
     cost = step_cost()
     s = summary(records, walls) if records else {}
     s.update(simulate_wall_s=sim_wall, replay_wall_s=replay_wall, failed_runs=failed)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / 'results.json').write_text(json.dumps(jsonable(
-        {'quick': args.quick, 'missions': [asdict(m) for m in missions],
-         'records': records, 'summary': s, 'cost': cost}), indent=2))
+    write_results(out, args.quick, missions, records, s, cost)
     if records:
         print_table(records)
         print_summary(s, cost)

@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import json
 import math
 import os
 import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -252,3 +253,15 @@ def jsonable(value):
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def write_results(out: Path, quick: bool, missions: list[Mission], records: list[dict],
+                  summary: dict, cost: dict, **extra) -> Path:
+    """<out>/results.json: the missions, one record per run and estimator or model, the
+    summary and the cost table (plus ``extra`` top-level entries)."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / 'results.json'
+    path.write_text(json.dumps(jsonable(
+        {'quick': quick, 'missions': [asdict(m) for m in missions], **extra,
+         'records': records, 'summary': summary, 'cost': cost}), indent=2))
+    return path

@@ -43,10 +43,10 @@ from lockstep_runs import (
     check_planned,
     driven_clearance,
     fmt,
-    jsonable,
     read_ground_truth,
     simulate_and_score,
     to_odom,
+    write_results,
 )
 from robovac_mapping.inverse_sonar_model import SonarInverseModel, SonarModelConfig
 from robovac_mapping.log_odds_grid import GridConfig, LogOddsGrid
@@ -481,11 +481,8 @@ def main(argv=None) -> int:
     cost['wall_s'] = time.monotonic() - t0
     s = summary(records, walls) if records else {}
     s.update(simulate_wall_s=sim_wall, replay_wall_s=replay_wall, failed_runs=failed)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / 'results.json').write_text(json.dumps(jsonable(
-        {'quick': args.quick, 'missions': [asdict(m) for m in missions],
-         'models': {name: asdict(cfg) for name, cfg in MODELS.items()},
-         'records': records, 'summary': s, 'cost': cost}), indent=2))
+    write_results(out, args.quick, missions, records, s, cost,
+                  models={name: asdict(cfg) for name, cfg in MODELS.items()})
     if records:
         print_table(records)
         print_summary(s)
