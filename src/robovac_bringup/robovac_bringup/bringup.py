@@ -185,8 +185,9 @@ def main(argv=None) -> int:
         if args.world is not None and not args.world.exists():
             raise BringupError(f'{args.world}: no such world file')
         args.out.mkdir(parents=True, exist_ok=True)
-        for stale in args.out.glob('map*.[yp][ag][m]*'):     # an earlier run's map
-            stale.unlink()
+        for stem in ('map', 'map_coverage'):                  # an earlier run's maps
+            for suffix in ('.yaml', '.pgm'):
+                (args.out / f'{stem}{suffix}').unlink(missing_ok=True)
         params = run_params(args, nodes)
     except BringupError as err:
         print(f'robovac-bringup: {err}', file=sys.stderr)

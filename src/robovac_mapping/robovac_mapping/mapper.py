@@ -121,14 +121,17 @@ class OccupancyMapper:
     def occupancy(self) -> np.ndarray:
         return self.grid.to_occupancy()
 
-    def coverage_occupancy(self) -> np.ndarray:
-        return self.coverage.to_occupancy(self.grid.to_occupancy())
+    def coverage_occupancy(self, occupancy: np.ndarray | None = None) -> np.ndarray:
+        """/coverage_map's values; pass the map's export if it is at hand already."""
+        return self.coverage.to_occupancy(self.occupancy() if occupancy is None else occupancy)
 
     def save(self, stem) -> None:
         """map_server files: <stem>.yaml/.pgm for the map, <stem>_coverage.* for coverage."""
         origin = (*self.grid.origin, 0.0)
-        save_map(stem, self.occupancy(), self.grid.resolution, origin)
-        save_map(f'{stem}_coverage', self.coverage_occupancy(), self.grid.resolution, origin)
+        occupancy = self.occupancy()
+        save_map(stem, occupancy, self.grid.resolution, origin)
+        save_map(f'{stem}_coverage', self.coverage_occupancy(occupancy), self.grid.resolution,
+                 origin)
 
     def load(self, yaml_path) -> None:
         """Start from a saved map (its log-odds from the 0..100 values; coverage restarts)."""

@@ -139,10 +139,9 @@ class OccupancyGridNode(Node):
                                    throttle_duration_sec=2.0)
 
     def _publish_maps(self) -> None:
-        grid = self.mapper.grid
-        self.map_pub.publish(occupancy_grid_msg(self.mapper.occupancy(), grid.resolution,
-                                                grid.origin, self.t))
-        self.coverage_pub.publish(occupancy_grid_msg(self.mapper.coverage_occupancy(),
+        grid, occupancy = self.mapper.grid, self.mapper.occupancy()
+        self.map_pub.publish(occupancy_grid_msg(occupancy, grid.resolution, grid.origin, self.t))
+        self.coverage_pub.publish(occupancy_grid_msg(self.mapper.coverage_occupancy(occupancy),
                                                      grid.resolution, grid.origin, self.t))
 
     def save(self) -> None:
