@@ -18,13 +18,35 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter, unscented_transform
+from filterpy.kalman import (
+    MerweScaledSigmaPoints,
+    UnscentedKalmanFilter,
+    unscented_transform,
+)
 
-from .models import (DIM_X, KW, SG, LocalizationConfig, fast_process_noise, initial_covariance,
-                     motion, plain_velocity_measurement, process_noise, restart_window,
-                     residual_x, state_add, state_mean, wheel_measurement,
-                     wheel_measurement_mean, wheel_noise, wheel_residual, wheel_velocity_noise,
-                     yaw_rate_measurement)
+from .models import (
+    DIM_X,
+    KW,
+    SG,
+    TH,
+    LocalizationConfig,
+    fast_process_noise,
+    initial_covariance,
+    motion,
+    plain_velocity_measurement,
+    process_noise,
+    residual_x,
+    restart_window,
+    state_add,
+    state_mean,
+    wheel_measurement,
+    wheel_measurement_mean,
+    wheel_noise,
+    wheel_residual,
+    wheel_velocity_noise,
+    wrap,
+    yaw_rate_measurement,
+)
 
 
 @dataclass
@@ -100,8 +122,11 @@ class DoubleUkf:
     def _remap(self, prior_mean, prior_cov) -> None:
         """Move the carried points from (prior_mean, prior_cov) onto (x, P)."""
         m = _sqrt(self.P) @ np.linalg.inv(_sqrt(prior_cov))
-        dev = np.array([residual_x(p, prior_mean) for p in self.points])
-        self.points = np.array([state_add(self.x, m @ d) for d in dev])
+        dev = self.points - prior_mean                   # residual_x, all points at once
+        dev[:, TH] = wrap(dev[:, TH])
+        moved = self.x + dev @ m.T                       # state_add, all points at once
+        moved[:, TH] = wrap(moved[:, TH])
+        self.points = moved
 
     def _schmidt(self, prior, f: UnscentedKalmanFilter) -> tuple:
         """The fast update again with the calibration states held (a Schmidt, or
