@@ -25,6 +25,9 @@ runs are:
   search, then 5 cm inside its corridor). Its cost is on our graph; pyastar2d's time
   on the 5 cm grid is the reference for the ratio.
 
+``--sweep`` also times plan() over factors 2-4 and corridors of 0-2 blocks on the same
+pairs, with how often each misses the 5 cm optimum (the tuning behind plan's defaults).
+
 Writes <out>/results.json and prints a table.
 """
 from __future__ import annotations
@@ -61,6 +64,8 @@ ROOMS = {20: (5.0, 4.0), 80: (10.0, 8.0), 200: (16.0, 12.5)}   # m^2: width x he
 FACTOR = 3
 AIM_RATIO = 3.0
 MATCH_RTOL = 1e-5
+SWEEP_FACTORS = (2, 3, 4)        # planner.py refuses > 4 (blocks could jump a wall)
+SWEEP_CORRIDORS = (0, 1, 2)
 
 
 def make_room(area_m2: int, rng: np.random.Generator) -> np.ndarray:
@@ -135,7 +140,7 @@ def path_cost(cost: np.ndarray, path, diagonal_cost: float) -> float:
     return total
 
 
-def bench_room(area: int, rng, runs: int, pairs_per_room: int) -> dict:
+def bench_room(area: int, rng, runs: int, pairs_per_room: int, sweep: bool = False) -> dict:
     occ = make_room(area, rng)
     t0 = time.perf_counter()
     cspace = inflate(occ, GridGeometry(RES), CSpaceConfig())
@@ -175,6 +180,15 @@ def bench_room(area: int, rng, runs: int, pairs_per_room: int) -> dict:
             'astar_fine_expanded': res_a.expanded,
             'plan_s': t_p, 'plan_ratio': t_p / t_py, 'plan_cost': res_p.cost,
             'plan_cost_excess': res_p.cost / res_a.cost - 1.0, 'plan_expanded': res_p.expanded}
+        if sweep:
+            q['plan_sweep'] = {}
+            for factor, blocks in itertools.product(SWEEP_FACTORS, SWEEP_CORRIDORS):
+                t, res = median_time(partial(plan, fine, start, goal, factor,
+                                             corridor_blocks=blocks), runs)
+                q['plan_sweep'][f'{factor},{blocks}'] = {
+                    'factor': factor, 'corridor_blocks': blocks, 's': t,
+                    'pyastar2d_fine_s': t_py, 'cost_excess': res.cost / res_a.cost - 1.0,
+                    'expanded': res.expanded}
         queries.append(q)
 
     def stats(key, ours_field, ref_field):
@@ -199,7 +213,27 @@ def bench_room(area: int, rng, runs: int, pairs_per_room: int) -> dict:
         'astar_default_fine': stats('ours_default', 'astar_fine_s', 'pyastar2d_fine_s'),
         'plan_default': stats('ours_default', 'plan_s', 'pyastar2d_fine_s'),
         'plan_cost_excess_max': max(q['ours_default']['plan_cost_excess'] for q in queries),
+        'astar_expanded_median': statistics.median(
+            q['ours_default']['astar_fine_expanded'] for q in queries),
+        'plan_expanded_median': statistics.median(
+            q['ours_default']['plan_expanded'] for q in queries),
+        # CPU time per expansion, preparation included (totals over the pairs)
+        'astar_us_per_expansion': 1e6 * sum(q['ours_default']['astar_fine_s'] for q in queries)
+        / sum(q['ours_default']['astar_fine_expanded'] for q in queries),
+        'plan_us_per_expansion': 1e6 * sum(q['ours_default']['plan_s'] for q in queries)
+        / sum(q['ours_default']['plan_expanded'] for q in queries),
     }
+    if sweep:
+        summary['plan_sweep'] = {}
+        for key in queries[0]['plan_sweep']:
+            rows = [q['plan_sweep'][key] for q in queries]
+            summary['plan_sweep'][key] = {
+                'factor': rows[0]['factor'], 'corridor_blocks': rows[0]['corridor_blocks'],
+                'ratio_of_totals': sum(r['s'] for r in rows)
+                / sum(r['pyastar2d_fine_s'] for r in rows),
+                'expanded_median': statistics.median(r['expanded'] for r in rows),
+                'suboptimal': sum(r['cost_excess'] > 1e-9 for r in rows),
+                'cost_excess_max': max(r['cost_excess'] for r in rows), 'queries': len(rows)}
     return {'summary': summary, 'queries': queries}
 
 
@@ -210,12 +244,14 @@ def main(argv=None) -> int:
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--quick', action='store_true', help='1 run, 1 pair per room')
     ap.add_argument('--out', type=Path, default=REPO / 'out/bench/astar')
+    ap.add_argument('--sweep', action='store_true',
+                    help='also time plan() over factors and corridor widths')
     args = ap.parse_args(argv)
     runs, pairs = (1, 1) if args.quick else (args.runs, args.pairs)
     rng = np.random.default_rng(args.seed)
     rooms = {}
     for area in ROOMS:
-        rooms[area] = bench_room(area, rng, runs, pairs)
+        rooms[area] = bench_room(area, rng, runs, pairs, args.sweep)
 
     ms = 1e3
     print(f'A* on the configuration space: {pairs} start/goal pairs per room, each timed as '
@@ -246,6 +282,21 @@ def main(argv=None) -> int:
         line(area, 'astar', h * w, s['astar_default_fine'])
         line(area, 'plan', h * w, s['plan_default'],
              f' | max {s["plan_cost_excess_max"] * 100:.2f}%')
+    print('\nexpansions (median over the pairs) and CPU time per expansion, preparation included')
+    for area, r in rooms.items():
+        s = r['summary']
+        print(f'{area:>4}m2 astar {s["astar_expanded_median"]:6.0f} exp '
+              f'{s["astar_us_per_expansion"]:5.2f} us/exp | plan {s["plan_expanded_median"]:6.0f} '
+              f'exp {s["plan_us_per_expansion"]:5.2f} us/exp')
+    if args.sweep:
+        print('\nplan() tuning: factor, corridor blocks -> ratio of totals to pyastar2d (5 cm), '
+              'median expansions, pairs above the astar optimum, worst excess')
+        for area, r in rooms.items():
+            for v in r['summary']['plan_sweep'].values():
+                print(f'{area:>4}m2 factor {v["factor"]} corridor {v["corridor_blocks"]} | '
+                      f'{v["ratio_of_totals"]:5.1f} {v["expanded_median"]:6.0f} exp | '
+                      f'{v["suboptimal"]}/{v["queries"]} above, max '
+                      f'{v["cost_excess_max"] * 100:.2f}%')
     args.out.mkdir(parents=True, exist_ok=True)
     result = {'resolution_m': RES, 'search_factor': FACTOR, 'runs': runs, 'pairs': pairs,
               'seed': args.seed, 'aim_ratio': AIM_RATIO, 'match_rtol': MATCH_RTOL,

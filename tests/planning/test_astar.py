@@ -237,3 +237,79 @@ def test_zero_heuristic_is_dijkstra_and_expands_more():
     assert a.cost == pytest.approx(d.cost) == pytest.approx(39 * SQRT2)
     assert a.expanded < d.expanded / 10
     assert math.isclose(astar(cost, (0, 0), (0, 39)).cost, 39.0)
+
+
+@pytest.mark.parametrize('shape', [(1, 1), (1, 12), (12, 1), (2, 9), (9, 2), (3, 3)])
+def test_thin_grids_match_the_reference(shape):
+    """The padded, flattened grid has no bounds checks: one-row and one-column grids
+    must neither wrap around a row end nor leave the array."""
+    rng = np.random.default_rng(sum(shape))
+    for _ in range(30):
+        cost = 1.0 + rng.random(shape)
+        cost[rng.random(shape) < 0.2] = np.inf
+        free = [tuple(int(v) for v in c) for c in np.argwhere(np.isfinite(cost))]
+        if not free:
+            continue
+        start, goal = free[0], free[-1]
+        for corner_cutting in (False, True):
+            ref = reference_costs(cost, start, corner_cutting=corner_cutting)[goal]
+            if np.isfinite(ref):
+                result = astar(cost, start, goal, corner_cutting=corner_cutting)
+                assert result.cost == pytest.approx(ref, abs=1e-9)
+                check_path_legal(cost, result.path, corner_cutting=corner_cutting)
+            else:
+                with pytest.raises(Unreachable):
+                    astar(cost, start, goal, corner_cutting=corner_cutting)
+
+
+def test_min_pool_equals_coarsen():
+    """plan's own pooling is config_space.coarsen's cost grid, on shapes that are not
+    multiples of the factor too."""
+    from robovac_planning.astar import _min_pool
+    from robovac_planning.config_space import coarsen
+    rng = np.random.default_rng(21)
+    for shape in [(30, 30), (31, 29), (7, 40), (1, 5), (5, 1)]:
+        cost = random_grid(rng, shape) if min(shape) > 5 else 1.0 + rng.random(shape)
+        for factor in (1, 2, 3, 4, 5):
+            np.testing.assert_array_equal(_min_pool(cost, factor), coarsen(cost, factor).cost)
+
+
+@pytest.mark.parametrize('corridor_blocks', [0, 1, 2])
+def test_plan_searches_exactly_the_coarse_grid_corridor(corridor_blocks):
+    """plan builds its corridor without CoarseGrid.fine_mask (on the cropped window only):
+    the same corridor, so the same cost as A* inside fine_mask's corridor."""
+    from robovac_planning.config_space import coarsen
+    rng = np.random.default_rng(8 + corridor_blocks)
+    checked = 0
+    for _ in range(40):
+        cost = random_grid(rng, (47, 52))
+        free = [tuple(int(v) for v in c) for c in np.argwhere(np.isfinite(cost))]
+        s, g = free[rng.integers(len(free))], free[rng.integers(len(free))]
+        coarse = coarsen(cost, 3)
+        try:
+            rough = astar(coarse.cost, coarse.to_coarse(s), coarse.to_coarse(g))
+        except Unreachable:
+            continue
+        corridor = np.where(coarse.fine_mask(rough.path, dilate=corridor_blocks), cost, np.inf)
+        try:
+            expected = astar(corridor, s, g).cost
+        except Unreachable:
+            try:
+                expected = astar(cost, s, g).cost      # plan's fallback: the whole grid
+            except Unreachable:                        # coarse blocks touch, fine cells don't
+                with pytest.raises(Unreachable):
+                    plan(cost, s, g, 3, corridor_blocks=corridor_blocks)
+                continue
+        result = plan(cost, s, g, 3, corridor_blocks=corridor_blocks)
+        assert result.cost == pytest.approx(expected, abs=1e-9)
+        check_path_legal(cost, result.path)
+        checked += 1
+    assert checked >= 20
+
+
+def test_plan_rejects_a_bad_corridor():
+    cost = np.ones((9, 9))
+    for bad in (-1, 1.5, True, '1'):
+        with pytest.raises(PlanningConfigError):
+            plan(cost, (0, 0), (8, 8), 3, corridor_blocks=bad)
+    assert plan(cost, (0, 0), (8, 8), 3, corridor_blocks=0).cost == pytest.approx(8 * SQRT2)
