@@ -24,7 +24,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            
+            'astar_planner = robovac_planning.astar_planner_node:main',
+            'pid_controller = robovac_planning.pid_controller_node:main',
         ],
     },
 )

@@ -102,6 +102,112 @@ occupancy_grid:
       cliff_left: {x: 0.11, y: 0.1175}
       cliff_right: {x: 0.11, y: -0.1175}
 
+astar_planner:
+  ros__parameters:
+    search_factor: 3              # astar.plan's coarse blocks: 3 x 5 cm = 15 cm (1..4)
+    waypoint_spacing_m: 0.25      # /plan waypoints at most this far apart
+    start_snap_m: 0.3             # start in the inflated zone: nearest passable cell this near
+    goal_snap_m: 0.2              # impassable goal moves this far at most, else goal_blocked
+    pad_margin_m: 1.0             # unknown cells round start and goal beyond the map
+    max_grid_m: 40.0              # planning grid side limit (cropped round start and goal)
+    mark_radius_m: 0.08           # collision mark: occupied disc before inflation
+    mark_lifetime_s: 300.0        # sim s a mark outlives its goal (0: its goal only)
+    max_marks: 200                # oldest dropped first
+    deviation_m: 0.35             # pose farther than this from the path: replan
+    min_replan_period_s: 1.0      # sim s between replans at least
+    max_replans: 20               # per goal, then UNREACHABLE reason=retries
+    max_collisions: 5             # per goal, then UNREACHABLE reason=collisions
+    check_period_s: 0.1           # wall s between checks for a replan the rate limit deferred
+    diagnostics_period_s: 1.0     # wall s between /diagnostics
+    cspace:                       # config_space.CSpaceConfig
+      robot_radius_m: 0.165
+      margin_m: 0.02              # inflation radius = robot_radius_m + margin_m
+      occupied_threshold: 65      # map value >= this: obstacle
+      free_threshold: 25          # <= this: known free floor; between, and -1: unknown
+      free_cost: 1.0              # per cell length on free floor
+      unknown_cost: 3.0           # per cell length on unknown cells (.inf: impassable)
+      soft_cost: 2.0              # extra cost at the inflation boundary ...
+      soft_range_m: 0.15          # ... falling to 0 over this distance
+
+pid_controller:
+  ros__parameters:
+    wheel_radius_m: 0.035         # rim speed = /joint_states velocity * this
+    left_joint: left_wheel_joint
+    right_joint: right_wheel_joint
+    frame_id: odom                # of /plan, /map and /controller/collision
+    own_command_memory: 10        # own /cmd_vel (v, omega) pairs recognised on return
+    diagnostics_period_s: 1.0     # wall s
+    motion:                       # controller.MotionConfig: the state machine
+      cmd_vel_timeout_s: 0.5      # an external /cmd_vel overrides the PID this long
+      pose_timeout_s: 0.5         # an older /odometry/filtered stops the robot
+      blocked_timeout_s: 3.0      # held at ~zero this long while following: BLOCKED
+      blocked_speed_m_s: 0.01     # "~zero": |v| + |omega| l / 2 below this
+      backoff_speed_m_s: 0.08     # after a collision: reverse at this speed ...
+      backoff_distance_m: 0.1     # ... this far ...
+      backoff_timeout_s: 3.0      # ... or this long, then wait for a new /plan
+      max_collisions: 3           # collisions on the way to one goal: FAILED
+      replan_timeout_s: 5.0       # no new /plan this long after backing off: FAILED
+      nominal_period_s: 0.05      # dt of a cycle whose stamp is not newer than the last
+      max_dt_s: 0.25              # longer gaps are clamped
+    position:                     # pid.PositionControlConfig, eqs 3.64-3.69
+      distance: {kp: 3.0, ki: 0.1, kd: 0.0, integral_window_s: 1.0}
+      heading: {kp: 2.5, ki: 0.5, kd: 0.1, integral_window_s: 1.0}
+      speed_limit_m_s: 0.3        # K_c: 0.35 m/s at full duty less 15% headroom
+      taper_m_s: 0.2              # K_a
+      max_turn_rate_rad_s: 2.0
+      wheel_base_m: 0.235         # = motor.wheel_base_m
+      goal_tolerance_m: 0.03
+      waypoint_tolerance_m: 0.1
+    predict:                      # safety.predict_footprint_collision on the /map
+      enabled: true
+      horizon_s: 1.0              # the seed: 1 s ahead at 20 Hz
+      rate_hz: 20.0
+      margin_m: 0.02
+      min_time_s: 0.25            # contact sooner than this: stop
+    safety:                       # safety.SafetyConfig: sonar, cliff, silence
+      robot_radius_m: 0.165
+      stop_distance_m: 0.02       # seed: >= 1 cm before an object
+      control_period_s: 0.05
+      approach_time_s: 0.4
+      cone_samples: 7
+      drop_threshold_m: 0.06      # cliff reading beyond this (floor at 0.03): a drop
+      sensor_timeout_s: 0.5       # a sonar or cliff stream silent this long: stop
+      max_reverse_m_s: 0.1        # backing is blind
+    motor:                        # motor_control.MotorControlConfig, eqs 3.59-3.62
+      wheel_base_m: 0.235
+      speed_per_duty_m_s: 0.35
+      deadband_duty: 0.05
+      kp: 0.4
+      k_omega: 0.1175             # l / 2
+      ki: 6.0
+      integral_limit_duty: 0.3
+      speed_filter_s: 0.1
+      motor_time_constant_s: 0.1
+      max_duty: 1.0
+      stop_speed_m_s: 0.001
+    collision:                    # collision_detector.CollisionDetectorConfig (seed)
+      speed_threshold_m_s: 0.05   # R_v
+      turn_threshold_rad_s: 0.4   # R_omega
+      stall_speed_m_s: 0.025
+      consecutive_cycles: 10      # K_cc
+    impact:                       # controller.ImpactConfig: a stall with slipping wheels
+      enabled: true
+      threshold_m_s2: 0.5         # forward accel this far below its running level
+      steady_accel_m_s2: 0.25     # judged only while the command is steady
+      min_speed_m_s: 0.05
+      baseline_samples: 4
+      confirm_samples: 2          # no rebound (a bump) in this many samples after
+      motor_time_constant_s: 0.1
+    map:                          # /map -> configuration space for the predictive check
+      occupied_threshold: 65
+      free_threshold: 25
+    mounts:                       # base_link, m and rad (robovac_sim.robot_geometry)
+      sonar_left: {x: 0.114907, y: 0.096418, yaw: 0.698132, field_of_view: 0.5236, min_range: 0.02, max_range: 4.0}
+      sonar_center: {x: 0.15, y: 0.0, yaw: 0.0, field_of_view: 0.5236, min_range: 0.02, max_range: 4.0}
+      sonar_right: {x: 0.114907, y: -0.096418, yaw: -0.698132, field_of_view: 0.5236, min_range: 0.02, max_range: 4.0}
+      cliff_left: {x: 0.11, y: 0.1175}
+      cliff_right: {x: 0.11, y: -0.1175}
+
 evaluator:
   ros__parameters:
     output_dir: out/run
@@ -118,6 +224,13 @@ scripted_driver:
       - "goto 1.2 3.2"
       - "goto 0.8 2.0"
       - "vacuum off"
+
+goal_sequencer:
+  ros__parameters:
+    # A test fixture until the mission exists: `robovac-bringup --goals` sets the goals.
+    goals: ['']
+    goal_timeout_s: 180.0         # sim s per goal before it counts as a timeout
+    settle_s: 1.0                 # sim s standing after calibration and between goals
 
 bag_recorder:
   ros__parameters:

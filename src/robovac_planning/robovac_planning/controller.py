@@ -1,0 +1,665 @@
+"""The motion controller: one control cycle from the pose, the sensors and a plan to the
+wheel duties, composing the cores of section 3.2.3-3.2.4 in the order of the motion
+contract:
+
+    pose -> PositionController (eqs 3.64-3.69) -> or a fresh external /cmd_vel
+         -> predictive footprint check (eqs 3.15-3.17 run forward on the map)
+         -> SafetyLayer (sonar, cliff, silence, NaN)
+         -> MotorController (eqs 3.59-3.62) -> duties
+    CollisionDetector (the seed's pseudo-code) + ImpactDetector -> back off
+
+``MotionController.step`` is called once per wheel-encoder message (the lockstep
+tick) and always returns duties, zeros whenever motion is not allowed: before the
+first pose, with a stale pose, when the safety layer is blind, idle.
+
+Why an ImpactDetector next to the seed's CollisionDetector: the seed infers a
+collision from wheels that do not turn. In the simulator (and on a smooth floor) a
+robot pushing against a wall, or against the edge of a rug, keeps its wheels spinning
+at the commanded speed while the body stands still (measured: duty 0.3 into the
+living room's west wall, rim speeds 0.090/0.094 m/s, body 0.000 m/s, for seconds),
+so the encoder test never fires. The UKF's velocity does not help either: it fuses
+the same encoders and follows them back to the wheel speed within ~0.2 s of the
+stall (measured with the localization core on that run; tests/planning/
+test_controller.py repeats it on a synthetic stall). What does see the stall is the
+accelerometer: the body loses its speed within one 50 ms sample, a deceleration of
+v / 0.05 s (-1.2 m/s^2 at 0.06 m/s) that the command did not ask for. See
+``ImpactDetector``.
+
+The back-off after a collision is a small state machine: reverse at
+``backoff_speed_m_s`` until ``backoff_distance_m`` is covered (by the pose) or
+``backoff_timeout_s`` has passed, then wait for the planner's new plan (it hears of
+the contact on /controller/collision); a plan that arrives during the back-off is
+followed once it ends. ``max_collisions`` collisions on the way to one goal, or no
+new plan within ``replan_timeout_s``, fail the goal.
+
+numpy-free pure Python on purpose: every quantity is a scalar, and the per-cycle cost
+(well under a millisecond, the predictive check on a 14 x 14 m map included) is
+dominated by the safety layer's small arrays.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+from .collision_detector import CollisionDetector, CollisionDetectorConfig
+from .config_space import ConfigurationSpace, PlanningConfigError
+from .motor_control import MotorControlConfig, MotorController
+from .pid import PositionControlConfig, PositionController
+from .safety import SafetyConfig, SafetyLayer, predict_footprint_collision
+
+# Internal modes; the status line (contract) is derived from them.
+IDLE = 'idle'
+FOLLOWING = 'following'
+REACHED = 'reached'
+BACKING_OFF = 'backing_off'
+WAITING_REPLAN = 'waiting_replan'
+FAILED = 'failed'
+
+
+def _check(name: str, value, kind=float, minimum=0.0, strict=True) -> None:
+    if kind is int:
+        ok = isinstance(value, int) and not isinstance(value, bool) and (
+            value > minimum if strict else value >= minimum)
+    elif kind is bool:
+        ok = isinstance(value, bool)
+    else:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and \
+            math.isfinite(value) and (value > minimum if strict else value >= minimum)
+    if not ok:
+        rule = {bool: 'true or false', int: 'an int', float: 'finite'}[kind]
+        if kind is not bool:
+            rule += f' {">" if strict else ">="} {minimum}'
+        raise PlanningConfigError(f'{name} must be {rule}, got {value!r}')
+
+
+@dataclass(frozen=True)
+class PredictConfig:
+    """Arguments of safety.predict_footprint_collision (the seed's 1 s at 20 Hz)."""
+
+    enabled: bool = True
+    horizon_s: float = 1.0
+    rate_hz: float = 20.0
+    margin_m: float = 0.02             # the c-space margin: contact this close counts
+    min_time_s: float = 0.25           # contact sooner than this: stop
+
+    def __post_init__(self):
+        _check('predict.enabled', self.enabled, bool)
+        for name in ('horizon_s', 'rate_hz'):
+            _check(f'predict.{name}', getattr(self, name))
+        _check('predict.margin_m', self.margin_m, strict=False)
+        _check('predict.min_time_s', self.min_time_s, strict=False)
+        if self.min_time_s >= self.horizon_s:
+            raise PlanningConfigError('predict.min_time_s must be below predict.horizon_s')
+
+
+@dataclass(frozen=True)
+class ImpactConfig:
+    """The accelerometer's view of a collision, see ImpactDetector.
+
+    Measured in the simulator (wall and rug edge, 0.03-0.3 m/s, head-on and at 35
+    degrees): the forward specific force drops 0.6-5.7 m/s^2 below its running level
+    in the sample of the impact; cruising it stays within +-0.02 of it (plus the
+    IMU's 0.05 m/s^2 noise): 0.5 is ~9 sigma of the noise and catches 0.03 m/s
+    head-on."""
+
+    enabled: bool = True
+    threshold_m_s2: float = 0.5        # drop below the running level that is an impact
+    steady_accel_m_s2: float = 0.25    # judge only while the commanded acceleration
+                                       # (through the motors' lag) stays below this:
+                                       # braking on purpose is no impact
+    min_speed_m_s: float = 0.05        # commanded speeds below this are not judged (R_v)
+    baseline_samples: int = 4          # samples of the running level before judging
+    confirm_samples: int = 2           # following samples in which the body must not
+                                       # regain half the lost speed (a bump would)
+    motor_time_constant_s: float = 0.1  # the motors' nominal lag (motor_control.py)
+
+    def __post_init__(self):
+        _check('impact.enabled', self.enabled, bool)
+        for name in ('threshold_m_s2', 'steady_accel_m_s2', 'min_speed_m_s',
+                     'motor_time_constant_s'):
+            _check(f'impact.{name}', getattr(self, name))
+        _check('impact.baseline_samples', self.baseline_samples, int, 1, strict=False)
+        _check('impact.confirm_samples', self.confirm_samples, int, 0, strict=False)
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    """The composition's own numbers: timeouts, the blocked rule, the back-off."""
+
+    cmd_vel_timeout_s: float = 0.5     # an external /cmd_vel overrides this long (sim s)
+    pose_timeout_s: float = 0.5        # an older pose stops the robot (the UKF: 20 Hz)
+    blocked_timeout_s: float = 3.0     # held at ~zero this long while following: BLOCKED
+    blocked_speed_m_s: float = 0.01    # "~zero": |v| + |omega| l / 2 below this
+    backoff_speed_m_s: float = 0.08    # reverse after a collision (blind: safety caps
+                                       # reverse at max_reverse_m_s)
+    backoff_distance_m: float = 0.10   # ... this far
+    backoff_timeout_s: float = 3.0     # ... or this long, whichever first
+    max_collisions: int = 3            # collisions on the way to one goal: FAILED
+    replan_timeout_s: float = 5.0      # no new plan this long after backing off: FAILED
+    nominal_period_s: float = 0.05     # dt of the first cycle, and of a cycle whose
+                                       # stamp is not newer than the last
+    max_dt_s: float = 0.25             # longer gaps are clamped (a paused clock)
+
+    def __post_init__(self):
+        for name in ('cmd_vel_timeout_s', 'pose_timeout_s', 'blocked_timeout_s',
+                     'blocked_speed_m_s', 'backoff_speed_m_s', 'backoff_distance_m',
+                     'backoff_timeout_s', 'replan_timeout_s', 'nominal_period_s', 'max_dt_s'):
+            _check(f'motion.{name}', getattr(self, name))
+        _check('motion.max_collisions', self.max_collisions, int, 1, strict=False)
+        if self.max_dt_s < self.nominal_period_s:
+            raise PlanningConfigError('motion.max_dt_s must be >= motion.nominal_period_s')
+
+
+@dataclass(frozen=True)
+class MotionControllerConfig:
+    """Every number of the controller, one sub-config per core."""
+
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    position: PositionControlConfig = field(default_factory=PositionControlConfig)
+    predict: PredictConfig = field(default_factory=PredictConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    motor: MotorControlConfig = field(default_factory=MotorControlConfig)
+    collision: CollisionDetectorConfig = field(default_factory=CollisionDetectorConfig)
+    impact: ImpactConfig = field(default_factory=ImpactConfig)
+
+    def __post_init__(self):
+        for name, cls in (('motion', MotionConfig), ('position', PositionControlConfig),
+                          ('predict', PredictConfig), ('safety', SafetyConfig),
+                          ('motor', MotorControlConfig), ('collision', CollisionDetectorConfig),
+                          ('impact', ImpactConfig)):
+            if not isinstance(getattr(self, name), cls):
+                raise PlanningConfigError(f'{name} must be a {cls.__name__}')
+        if self.motion.backoff_speed_m_s > self.safety.max_reverse_m_s:
+            raise PlanningConfigError(
+                f'motion.backoff_speed_m_s ({self.motion.backoff_speed_m_s}) must not exceed '
+                f'safety.max_reverse_m_s ({self.safety.max_reverse_m_s})')
+
+
+class ImpactDetector:
+    """A collision seen by the accelerometer: the body decelerates although the command
+    did not ask for it.
+
+    The expected forward acceleration is the commanded speed through the motors'
+    nominal first-order lag (the reference MotorController steers the wheels to),
+    differenced: a_exp = (ref_{k-1} - ref_{k-2}) / dt for the sample stamped t_k,
+    since the IMU differences the body velocity over the tick in which the command of
+    step k-1 acted. The residual r = accel_x - a_exp (signed along the commanded
+    direction) is not zero while moving: the body pitches on its casters and gravity
+    leaks in (+0.5 m/s^2 in the simulator), so it is compared with its own running
+    level over ``baseline_samples`` steady samples. An impact is a drop of more than
+    ``threshold_m_s2`` below that level, confirmed when in the next
+    ``confirm_samples`` samples the body does not regain half of it (passing a bump
+    decelerates too, then catches up). Only steady commands above ``min_speed_m_s``
+    are judged, so starting, braking and the safety layer's slowing never count.
+
+    Samples are judged in stamp order against the command history by stamp, so the
+    result does not depend on whether the IMU message of a tick arrives before or
+    after the tick's encoder message."""
+
+    def __init__(self, config: ImpactConfig = ImpactConfig(), period_s: float = 0.05):
+        if not isinstance(config, ImpactConfig):
+            raise PlanningConfigError(f'config must be an ImpactConfig, got {type(config).__name__}')
+        self.config = config
+        self.period_s = float(period_s)
+        self.impacts = 0
+        self.last_drop = 0.0
+        self._history: deque = deque(maxlen=8)      # (t, ref) after each step's command
+        self._samples: list = []                     # (t, accel_x) not yet judged
+        self._ref = 0.0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the running level and any pending candidate (the command history and
+        the motor reference stay: they describe what the wheels really got)."""
+        self._baseline: deque = deque(maxlen=self.config.baseline_samples)
+        self._candidate = None          # [level, drop, samples seen]
+
+    def record_command(self, t: float, v: float) -> None:
+        """The forward speed sent to the motors at step time t."""
+        if self._history:
+            dt = t - self._history[-1][0]
+            if not (math.isfinite(dt) and dt > 0):
+                dt = self.period_s
+        else:
+            dt = self.period_s
+        v = v if math.isfinite(v) else 0.0
+        a = 1.0 - math.exp(-dt / self.config.motor_time_constant_s)
+        self._ref += (v - self._ref) * a
+        self._history.append((t, self._ref))
+
+    def add_sample(self, t: float, accel_x: float) -> None:
+        if math.isfinite(t) and math.isfinite(accel_x):
+            self._samples.append((t, accel_x))
+
+    def process(self, now_s: float) -> bool:
+        """Judge the samples stamped up to now; True if one confirmed an impact."""
+        if not self._samples:
+            return False
+        if not self.config.enabled:
+            self._samples.clear()
+            return False
+        ready = sorted(s for s in self._samples if s[0] <= now_s + 1e-9)
+        self._samples = [s for s in self._samples if s[0] > now_s + 1e-9]
+        if len(self._samples) > 100:           # a clock gone backwards: do not hoard
+            self._samples = self._samples[-100:]
+        hit = False
+        for t, accel in ready:
+            hit = self._judge(t, accel) or hit
+        return hit
+
+    def _judge(self, t: float, accel: float) -> bool:
+        c = self.config
+        prior = [h for h in self._history if h[0] < t - 1e-9]
+        if len(prior) < 2:
+            return False
+        (tb, rb), (ta, ra) = prior[-2], prior[-1]
+        if ta - tb <= 0:
+            return False
+        a_exp = (ra - rb) / (ta - tb)
+        moving = abs(ra) >= c.min_speed_m_s
+        sign = 1.0 if ra >= 0 else -1.0
+        resid = sign * (accel - a_exp)
+        if self._candidate is not None:
+            level, drop, seen = self._candidate
+            if not moving or resid - level >= 0.5 * abs(drop):
+                self._candidate = None
+                self._baseline.clear()
+                return False
+            self._candidate[2] = seen + 1
+            if self._candidate[2] >= c.confirm_samples:
+                return self._fire(drop)
+            return False
+        if not (moving and abs(a_exp) <= c.steady_accel_m_s2):
+            self._baseline.clear()
+            return False
+        if len(self._baseline) >= c.baseline_samples:
+            level = sum(self._baseline) / len(self._baseline)
+            drop = resid - level
+            if drop <= -c.threshold_m_s2:
+                if c.confirm_samples == 0:
+                    return self._fire(drop)
+                self._candidate = [level, drop, 0]
+                return False
+        self._baseline.append(resid)
+        return False
+
+    def _fire(self, drop: float) -> bool:
+        self.impacts += 1
+        self.last_drop = drop
+        self.reset()
+        return True
+
+
+@dataclass(frozen=True)
+class CycleOutput:
+    """One cycle's result.
+
+    duty: (left, right) in [-1, 1] for /wheel_duty. cmd: the (v, omega) sent to the
+    motor controller (after the predictive check and the safety layer). request: the
+    controller's own motion request this cycle (the PID's, or the back-off's) for
+    /cmd_vel, None when it has none or an external command overrides it. source:
+    'pid', 'backoff', 'external' or 'none'. status: the contract's status line.
+    collision_point: (x, y) in odom of a collision declared this cycle, else None.
+    reasons: why cmd differs from what was asked (safety reasons, 'predict:<scale>',
+    'stale:pose', 'no_pose')."""
+
+    duty: tuple
+    cmd: tuple
+    request: tuple | None
+    source: str
+    status: str
+    state: str
+    collision_point: tuple | None = None
+    collision_kind: str = ''
+    reasons: tuple = ()
+    dt: float = 0.0
+
+
+def _finite_pose(pose) -> tuple | None:
+    try:
+        x, y, th = (float(p) for p in pose)
+    except (TypeError, ValueError):
+        return None
+    if not all(math.isfinite(v) for v in (x, y, th)):
+        return None
+    return x, y, th
+
+
+def _as_float(value) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+class MotionController:
+    """The per-cycle pipeline and the follow / back-off / wait state machine."""
+
+    def __init__(self, config: MotionControllerConfig = MotionControllerConfig()):
+        if not isinstance(config, MotionControllerConfig):
+            raise PlanningConfigError(
+                f'config must be a MotionControllerConfig, got {type(config).__name__}')
+        self.config = config
+        self.position = PositionController(config.position)
+        self.safety = SafetyLayer(config.safety)
+        self.motor = MotorController(config.motor)
+        self.detector = CollisionDetector(config.collision)
+        self.impact = ImpactDetector(config.impact, config.motion.nominal_period_s)
+        self.cspace: ConfigurationSpace | None = None
+        self.mode = IDLE
+        self.goal: tuple | None = None
+        self.goal_collisions = 0
+        self.collisions = 0                 # all collisions declared, for diagnostics
+        self.collision_kinds = {'stall': 0, 'impact': 0}
+        self.fail_reason = ''
+        self.blocked = False
+        self.dt_anomalies = 0
+        self.last_reasons: tuple = ()
+        self.last_output: CycleOutput | None = None
+        self._last_now = None
+        self._pose = None
+        self._had_pose = False
+        self._external = None               # (v, omega, receipt stamp)
+        self._sent = (0.0, 0.0)             # last command sent to the motor controller
+        self._held_since = None
+        self._backoff = None                # (start time, start pose or None)
+        self._pending_path = None
+        self._waiting_since = None
+
+    # --- inputs ---------------------------------------------------------------------------
+    def set_path(self, waypoints) -> None:
+        """A new /plan: (n, 2) points in odom. Empty (or None): stop, IDLE. During a
+        back-off the plan is kept and followed once the back-off ends. Raises
+        PlanningConfigError for a malformed or non-finite path (the state is then
+        unchanged)."""
+        try:
+            pts = [] if waypoints is None else [tuple(map(float, p)) for p in waypoints]
+        except (TypeError, ValueError):
+            raise PlanningConfigError('path must be a sequence of (x, y) points') from None
+        if not pts:
+            self.position.stop()
+            self.mode, self.goal, self.goal_collisions = IDLE, None, 0
+            self._pending_path = None
+            self._reset_motion_state()
+            return
+        if any(len(p) != 2 or not all(math.isfinite(v) for v in p) for p in pts):
+            raise PlanningConfigError('path points must be finite (x, y) pairs')
+        goal = pts[-1]
+        same_goal = self.goal is not None and self._goal_text(goal) == self._goal_text(self.goal)
+        if not (same_goal and self.mode in (FOLLOWING, BACKING_OFF, WAITING_REPLAN)):
+            self.goal_collisions = 0        # a new goal, or a new attempt after the end
+        self.goal = goal
+        if self.mode == BACKING_OFF:
+            self._pending_path = pts
+            return
+        self._start_following(pts)
+
+    def set_map(self, cspace: ConfigurationSpace | None) -> None:
+        """The configuration space of the latest /map for the predictive check (None:
+        no map, no check)."""
+        if cspace is not None and not isinstance(cspace, ConfigurationSpace):
+            raise PlanningConfigError(f'cspace must be a ConfigurationSpace, got '
+                                      f'{type(cspace).__name__}')
+        self.cspace = cspace
+
+    def external_command(self, v: float, omega: float, stamp_s: float) -> bool:
+        """A /cmd_vel from outside, received at stamp_s (the node's clock). False (and
+        ignored) if any value is not finite."""
+        v, omega, stamp = _as_float(v), _as_float(omega), _as_float(stamp_s)
+        if not all(math.isfinite(x) for x in (v, omega, stamp)):
+            return False
+        self._external = (v, omega, stamp)
+        return True
+
+    def update_sonar(self, name: str, range_m: float, stamp_s: float) -> None:
+        self.safety.update_sonar(name, range_m, stamp_s)
+
+    def update_cliff(self, name: str, range_m: float, stamp_s: float) -> None:
+        self.safety.update_cliff(name, range_m, stamp_s)
+
+    def update_imu(self, stamp_s: float, accel_x: float) -> None:
+        """A forward acceleration sample of /imu/data for the impact check."""
+        self.impact.add_sample(_as_float(stamp_s), _as_float(accel_x))
+
+    # --- the cycle ------------------------------------------------------------------------
+    def step(self, now_s: float, pose, wheel_speeds, gyro_z: float,
+             pose_stamp_s: float | None = None) -> CycleOutput:
+        """One control cycle at now_s (the encoder message's stamp, sim time).
+
+        pose: (x, y, theta) in odom, the latest estimate, or None; pose_stamp_s: its
+        stamp (None: taken as current). wheel_speeds: (left, right) rim speeds m/s
+        (NaN: unknown). gyro_z: the latest yaw rate (rad/s, NaN: unknown). Never
+        raises on bad numbers: they stop the robot."""
+        m = self.config.motion
+        now = _as_float(now_s)
+        if not math.isfinite(now):
+            self.motor.reset()
+            return self._output((0.0, 0.0), (0.0, 0.0), None, 'none', ('invalid_clock',),
+                                m.nominal_period_s)
+        dt = self._dt(now)
+        try:
+            left, right = (_as_float(s) for s in tuple(wheel_speeds)[:2])
+        except (TypeError, ValueError):
+            left = right = math.nan
+        gyro = _as_float(gyro_z)
+        reasons = []
+        pose = _finite_pose(pose) if pose is not None else None
+        pose_ok = pose is not None
+        if pose_ok and pose_stamp_s is not None:
+            age = now - _as_float(pose_stamp_s)
+            pose_ok = math.isfinite(age) and age <= m.pose_timeout_s
+        if pose_ok:
+            self._pose, self._had_pose = pose, True
+
+        # collision detection on last cycle's command (what the measured speeds answer),
+        # before anything else: it decides this cycle's mode
+        kind = self._detect(now, left, right, gyro)
+        point = self._on_collision(now, kind, pose if pose_ok else None) if kind else None
+
+        # the controller's own request
+        request, source = (0.0, 0.0), 'none'
+        if self.mode == BACKING_OFF:
+            request, source = self._backoff_request(now, pose if pose_ok else None)
+        if self.mode == WAITING_REPLAN and now - self._waiting_since > m.replan_timeout_s:
+            self._fail('no_replan')
+        if self.mode == FOLLOWING:
+            if pose_ok:
+                c = self.position.update(pose, dt)
+                if c.reached:
+                    self.mode = REACHED
+                    self._reset_motion_state()
+                else:
+                    request, source = (c.v, c.omega), 'pid'
+            else:
+                source = 'pid'
+        own = request if source in ('pid', 'backoff') else None
+
+        # a fresh external command overrides
+        ext = self._external
+        if ext is not None and abs(now - ext[2]) <= m.cmd_vel_timeout_s:
+            v, w, source = ext[0], ext[1], 'external'
+            own = None
+        else:
+            v, w = request
+        if not pose_ok:
+            if source != 'none':
+                reasons.append('no_pose' if not self._had_pose else 'stale:pose')
+            v = w = 0.0
+        # predictive footprint check on the map
+        p = self.config.predict
+        if p.enabled and self.cspace is not None and pose_ok and (v != 0.0 or w != 0.0):
+            scale = predict_footprint_collision(pose, v, w, self.cspace, p.horizon_s,
+                                                p.rate_hz, p.margin_m, p.min_time_s)
+            if scale < 1.0:
+                v, w = v * scale, w * scale
+                reasons.append(f'predict:{scale:.2f}')
+        # the sensors have the last word
+        decision = self.safety.filter(v, w, now)
+        reasons.extend(decision.reasons)
+        cmd = (decision.v, decision.omega)
+        duty = self.motor.update(cmd[0], cmd[1], left, right, dt)
+        self.impact.record_command(now, cmd[0])
+        self._sent = cmd
+        self._track_blocked(now, source, request, cmd)
+        out = self._output(duty, cmd, own, source, tuple(reasons), dt, point, kind)
+        return out
+
+    # --- pieces ---------------------------------------------------------------------------
+    def _dt(self, now: float) -> float:
+        m = self.config.motion
+        last, self._last_now = self._last_now, now
+        if last is None:
+            return m.nominal_period_s
+        dt = now - last
+        if not dt > 0:
+            self.dt_anomalies += 1
+            return m.nominal_period_s
+        if dt > m.max_dt_s:
+            self.dt_anomalies += 1
+            return m.max_dt_s
+        return dt
+
+    def _detect(self, now: float, left: float, right: float, gyro: float) -> str:
+        """'stall' (the seed's detector: wheels or gyro), 'impact' (accelerometer) or ''."""
+        impact = self.impact.process(now)
+        stall = self.detector.update(self._sent[0], self._sent[1], left, right, gyro)
+        if stall:
+            return 'stall'
+        return 'impact' if impact else ''
+
+    def _on_collision(self, now: float, kind: str, pose) -> tuple | None:
+        """Count it, give the contact point, and start the back-off if following."""
+        self.collisions += 1
+        self.collision_kinds[kind] += 1
+        point = None
+        if pose is not None:
+            x, y, th = pose
+            direction = -1.0 if self._sent[0] < 0 else 1.0   # a pure turn: the front rim
+            r = self.config.safety.robot_radius_m
+            point = (x + direction * r * math.cos(th), y + direction * r * math.sin(th))
+        self.detector.reset()
+        self.impact.reset()
+        if self.mode == FOLLOWING:
+            self.goal_collisions += 1
+            self.mode = BACKING_OFF
+            self._backoff = (now, pose)
+            self._pending_path = None
+            self.position.stop()
+            self.motor.reset()              # its integral wound up pushing the wall
+            self.blocked, self._held_since = False, None
+        elif self.mode == BACKING_OFF:      # stuck behind as well: stop backing off
+            self.goal_collisions += 1
+            self._end_backoff(now)
+        return point
+
+    def _backoff_request(self, now: float, pose):
+        m = self.config.motion
+        start_t, start_pose = self._backoff
+        if start_pose is None and pose is not None:
+            self._backoff = (start_t, pose)
+            start_pose = pose
+        moved = 0.0 if (start_pose is None or pose is None) else \
+            math.hypot(pose[0] - start_pose[0], pose[1] - start_pose[1])
+        if moved >= m.backoff_distance_m or now - start_t >= m.backoff_timeout_s:
+            self._end_backoff(now)
+            return (0.0, 0.0), 'none'
+        return (-m.backoff_speed_m_s, 0.0), 'backoff'
+
+    def _end_backoff(self, now: float) -> None:
+        self._backoff = None
+        self.detector.reset()
+        self.impact.reset()
+        self.motor.reset()
+        if self.goal_collisions >= self.config.motion.max_collisions:
+            self._fail('collisions')
+        elif self._pending_path is not None:
+            pts, self._pending_path = self._pending_path, None
+            self._start_following(pts)
+        else:
+            self.mode, self._waiting_since = WAITING_REPLAN, now
+
+    def _start_following(self, pts) -> None:
+        self.position.set_path(pts)
+        self.mode = FOLLOWING
+        self.fail_reason = ''
+        self._reset_motion_state()
+
+    def _fail(self, reason: str) -> None:
+        self.mode, self.fail_reason = FAILED, reason
+        self.position.stop()
+        self._pending_path = None
+        self._reset_motion_state()
+
+    def _reset_motion_state(self) -> None:
+        self.blocked, self._held_since = False, None
+        self._backoff = None
+        self.detector.reset()
+        self.impact.reset()
+
+    def _track_blocked(self, now: float, source: str, request, cmd) -> None:
+        """BLOCKED: the PID asks for motion but the predictive check or the safety layer
+        has held the command at ~zero for longer than blocked_timeout_s."""
+        m = self.config.motion
+        if self.mode != FOLLOWING:
+            self.blocked, self._held_since = False, None
+            return
+        if source != 'pid':                 # an override restarts the clock, keeps the flag
+            self._held_since = None
+            return
+        half = self.config.position.wheel_base_m / 2.0
+        asked = abs(request[0]) + abs(request[1]) * half
+        sent = abs(cmd[0]) + abs(cmd[1]) * half
+        if asked >= m.blocked_speed_m_s and sent < m.blocked_speed_m_s:
+            if self._held_since is None:
+                self._held_since = now
+            if now - self._held_since > m.blocked_timeout_s:
+                self.blocked = True
+        else:
+            self.blocked, self._held_since = False, None
+
+    @staticmethod
+    def _goal_text(goal) -> str:
+        return f'{goal[0]:.3f},{goal[1]:.3f}'
+
+    @property
+    def status(self) -> str:
+        """The contract's /controller/status line."""
+        if self.mode == IDLE or self.goal is None:
+            return 'IDLE'
+        g = f'goal={self._goal_text(self.goal)}'
+        if self.mode == FOLLOWING:
+            return f'BLOCKED {g}' if self.blocked else f'FOLLOWING {g}'
+        if self.mode == REACHED:
+            return f'GOAL_REACHED {g}'
+        if self.mode in (BACKING_OFF, WAITING_REPLAN):
+            return f'COLLISION {g} count={self.goal_collisions}'
+        return f'FAILED {g} reason={self.fail_reason}'
+
+    def _output(self, duty, cmd, request, source, reasons, dt, point=None,
+                kind='') -> CycleOutput:
+        self.last_reasons = reasons
+        out = CycleOutput(tuple(duty), tuple(cmd), request, source, self.status, self.mode,
+                          point, kind, reasons, dt)
+        self.last_output = out
+        return out
+
+    def diagnostics(self) -> dict:
+        """Key values for /diagnostics."""
+        out = self.last_output
+        return {
+            'state': self.mode,
+            'status': self.status,
+            'safety_reasons': ' '.join(self.last_reasons) or 'none',
+            'collisions': self.collisions,
+            'collisions_stall': self.collision_kinds['stall'],
+            'collisions_impact': self.collision_kinds['impact'],
+            'goal_collisions': self.goal_collisions,
+            'duty_left': round(out.duty[0], 4) if out else 0.0,
+            'duty_right': round(out.duty[1], 4) if out else 0.0,
+            'cmd_v': round(out.cmd[0], 4) if out else 0.0,
+            'cmd_omega': round(out.cmd[1], 4) if out else 0.0,
+            'source': out.source if out else 'none',
+            'map': self.cspace is not None,
+            'dt_anomalies': self.dt_anomalies,
+        }

@@ -1,0 +1,685 @@
+"""The astar_planner node's logic without ROS: one goal at a time, from the latest map and
+pose to a smoothed path, and when to plan again (seed section 3.2.4).
+
+``GoalPlanner`` holds the goal, the latest occupancy grid and its geometry, the robot's
+pose, the collision marks of the controller and the current path. The node feeds it
+messages (``set_goal``, ``update_map``, ``update_pose``, ``add_obstacle_mark``,
+``on_controller_status``) and calls ``step(now)`` after each; ``step`` returns an
+``Update`` (the status line, and the path to publish, possibly empty) when something is
+to be said, else None. ``plan`` and ``needs_replan`` are the two decisions, public so
+they can be tested one by one.
+
+Planning (``plan``):
+
+1. The planning grid is the map padded with unknown cells (-1) so that the start and
+   the goal lie inside with ``pad_margin_m`` to spare: the mapper's grid grows on
+   demand, so a goal just beyond the explored area, or a robot at the edge of it, is
+   normal. The padding keeps the map's cell lattice (whole cells). The grid is capped
+   at ``max_grid_m`` a side (cropped round start and goal); start and goal farther
+   apart than that are ``goal_outside``.
+2. Collision marks (contact points from the controller: obstacles the sonars did not
+   see, such as a chair leg under the front rim) are drawn as occupied discs of
+   ``mark_radius_m`` before inflating, so the robot keeps its radius + margin from
+   them like from any wall.
+3. ``config_space.inflate`` turns it into the cost grid (unknown passable at
+   ``unknown_cost``, soft cost near walls). Connectivity is labelled once
+   (4-connected, which is exactly the connectivity of 8-connected moves that may not
+   cut an impassable corner), so a goal in another region is ``no_path`` at once
+   instead of after exhausting the robot's region.
+4. A start cell inside the inflated zone (the robot ended up close to a wall in the
+   map) is moved to the nearest passable cell (``nearest_passable``) if that lies
+   within ``start_snap_m``; the path then begins at the robot and goes there first.
+   Beyond: ``start_blocked``. A goal cell that is impassable (occupied or inflated)
+   moves to the nearest passable cell within ``goal_snap_m``, preferring cells the
+   robot can reach; none: ``goal_blocked``. A passable goal cell: the path ends at the
+   goal point itself.
+5. ``astar.plan`` (coarse-to-fine, seed eqs 3.70-3.71), then
+   ``path_smoothing.smooth_path`` (line of sight, never across a dearer cell) and
+   ``densify`` to waypoints at most ``waypoint_spacing_m`` apart, each oriented along
+   the path (the last along the last segment).
+
+Planning again (``needs_replan``), while a plan is being followed: a new map makes a
+cell along the rest of the path impassable ('path_blocked'; the cells the robot is
+still escaping from after a start snap are excused); the pose is farther than
+``deviation_m`` from the path ('deviation'); a collision mark arrives
+('collision_mark'); the controller reports BLOCKED, COLLISION or FAILED for this plan
+('controller_blocked', ...). Replans are at least ``min_replan_period_s`` (sim s)
+apart, a trigger inside that period waits for its end; at most ``max_replans`` per
+goal ('retries' after that) and at most ``max_collisions`` contacts per goal
+('collisions'). Any failure publishes an empty path and the planner stays
+UNREACHABLE until the next goal: it never spins on an unreachable goal.
+
+Collision marks outlive their goal: they are dropped ``mark_lifetime_s`` after they
+were made, but never while the goal they were made for is still active (0: kept for
+their goal's life only); at most ``max_marks``, the oldest go first.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+from scipy import ndimage
+
+from .astar import Unreachable
+from .astar import plan as astar_plan
+from .config_space import (
+    DEFAULT_SEARCH_FACTOR,
+    OCCUPIED,
+    UNKNOWN,
+    ConfigurationSpace,
+    CSpaceConfig,
+    GridGeometry,
+    PlanningConfigError,
+    inflate,
+    nearest_passable,
+)
+from .path_smoothing import densify, segment_cells, smooth_path
+
+IDLE, WAITING, PLANNED, UNREACHABLE, SUCCEEDED = (
+    'IDLE', 'WAITING', 'PLANNED', 'UNREACHABLE', 'SUCCEEDED')
+ODOM_FRAMES = ('', 'odom')          # an empty frame means odom (RViz leaves it empty)
+# controller states that ask for a new plan, and the replan reason each gives
+CONTROLLER_TRIGGERS = {'BLOCKED': 'controller_blocked', 'COLLISION': 'controller_collision',
+                       'FAILED': 'controller_failed'}
+GOAL_MATCH_M = 1.5e-3               # statuses print %.3f: equal within rounding
+EMPTY_PATH = np.zeros((0, 3))
+WINDOW_STEP = 16                    # cells: the planning grid's bounds move in these steps
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """What the planner does around the A* search. Lengths in m, times in sim s."""
+
+    search_factor: int = DEFAULT_SEARCH_FACTOR  # astar.plan's coarse grid (15 cm on 5 cm)
+    waypoint_spacing_m: float = 0.25    # smooth_path's default: under the robot's diameter
+    start_snap_m: float = 0.3           # a start in the inflated zone moves this far at most
+    goal_snap_m: float = 0.2            # an impassable goal moves this far at most
+    pad_margin_m: float = 1.0           # unknown cells round start and goal beyond the map
+    max_grid_m: float = 40.0            # planning grid side limit (a 5 cm grid of 800^2)
+    mark_radius_m: float = 0.08         # collision mark: occupied disc before inflation
+    mark_lifetime_s: float = 300.0      # after which a mark of a finished goal is dropped
+    max_marks: int = 200
+    deviation_m: float = 0.35           # pose farther than this from the path: replan
+    min_replan_period_s: float = 1.0    # replans at least this far apart
+    max_replans: int = 20               # per goal; then UNREACHABLE reason=retries
+    max_collisions: int = 5             # per goal; then UNREACHABLE reason=collisions
+    cspace: CSpaceConfig = field(default_factory=CSpaceConfig)
+
+    def __post_init__(self):
+        for name in ('waypoint_spacing_m', 'pad_margin_m', 'max_grid_m', 'deviation_m'):
+            _check(name, getattr(self, name), 'finite and > 0', lambda v: v > 0)
+        for name in ('start_snap_m', 'goal_snap_m', 'mark_radius_m', 'mark_lifetime_s',
+                     'min_replan_period_s'):
+            _check(name, getattr(self, name), 'finite and >= 0', lambda v: v >= 0)
+        for name, low in (('search_factor', 1), ('max_marks', 0), ('max_replans', 0),
+                          ('max_collisions', 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
+                raise PlanningConfigError(f'{name} must be an integer >= {low}, got {v!r}')
+        if self.search_factor > 4:
+            raise PlanningConfigError('search_factor must be <= 4: coarser blocks can jump a '
+                                      f'one-cell wall (config_space.coarsen), got '
+                                      f'{self.search_factor}')
+        if not isinstance(self.cspace, CSpaceConfig):
+            raise PlanningConfigError('cspace must be a CSpaceConfig, got '
+                                      f'{type(self.cspace).__name__}')
+        if 2 * self.pad_margin_m >= self.max_grid_m:
+            raise PlanningConfigError('max_grid_m must exceed twice pad_margin_m, got '
+                                      f'{self.max_grid_m} <= 2 * {self.pad_margin_m}')
+
+
+def _check(name, value, rule, ok) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value) or not ok(value):
+        raise PlanningConfigError(f'{name} must be {rule}, got {value!r}')
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """poses: (n, 3) x, y, yaw in odom; length_m along them; cost: the A* cost in metres
+    of free floor (a metre of unknown floor costs unknown_cost); start_snap_m /
+    goal_snap_m: how far start and goal were moved (0: not); plan_time_ms: wall time
+    of the whole plan (grid, inflation, search, smoothing)."""
+
+    poses: np.ndarray
+    length_m: float
+    cost: float
+    start_snap_m: float
+    goal_snap_m: float
+    expanded: int
+    plan_time_ms: float
+    grid_shape: tuple
+
+
+@dataclass(frozen=True)
+class Update:
+    """What the node publishes: the status line, and ``path`` on /plan: (n, 3) poses,
+    EMPTY_PATH (zero poses: stop) or None (leave /plan alone). ``message``: for the log
+    (``warning``: at warn level)."""
+
+    status: str
+    path: np.ndarray | None = None
+    message: str = ''
+    warning: bool = False
+
+
+@dataclass(frozen=True)
+class _Mark:
+    x: float
+    y: float
+    t: float
+    goal: int           # the goal sequence number it was made under
+
+
+def parse_status(line: str) -> tuple[str, dict]:
+    """'STATE key=value ...' -> ('STATE', {key: value}); tokens without '=' are ignored."""
+    words = str(line).split()
+    if not words:
+        return '', {}
+    values = dict(w.split('=', 1) for w in words[1:] if '=' in w)
+    return words[0], values
+
+
+def _goal_of(values: dict) -> tuple[float, float] | None:
+    try:
+        x, y = (float(v) for v in values['goal'].split(','))
+    except (KeyError, ValueError):
+        return None
+    return (x, y) if math.isfinite(x) and math.isfinite(y) else None
+
+
+def _distance_to_polyline(points: np.ndarray, p) -> tuple[float, int]:
+    """Distance from p to the polyline and the index of the nearest segment."""
+    p = np.asarray(p, dtype=float)
+    if len(points) == 1:
+        return float(np.hypot(*(points[0] - p))), 0
+    a, b = points[:-1], points[1:]
+    ab = b - a
+    length2 = (ab ** 2).sum(axis=1)
+    t = np.clip(((p - a) * ab).sum(axis=1) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
+    d = np.hypot(*(a + t[:, None] * ab - p).T)
+    i = int(np.argmin(d))
+    return float(d[i]), i
+
+
+def _poses(points: np.ndarray, yaw0: float) -> np.ndarray:
+    """(n, 2) -> (n, 3): each waypoint faces the next, the last keeps the last heading."""
+    n = len(points)
+    yaw = np.full(n, float(yaw0))
+    if n > 1:
+        d = np.diff(points, axis=0)
+        yaw[:-1] = np.arctan2(d[:, 1], d[:, 0])
+        yaw[-1] = yaw[-2]
+    return np.column_stack([points, yaw])
+
+
+class GoalPlanner:
+    """The planner's state machine: IDLE -> WAITING (no map or pose yet) -> PLANNED ->
+    SUCCEEDED (the controller reached the goal) or UNREACHABLE; a new goal restarts it
+    at once from any state."""
+
+    def __init__(self, config: PlannerConfig | None = None):
+        self.config = config if config is not None else PlannerConfig()
+        if not isinstance(self.config, PlannerConfig):
+            raise PlanningConfigError('config must be a PlannerConfig, got '
+                                      f'{type(self.config).__name__}')
+        self.state = IDLE
+        self.goal: tuple[float, float] | None = None
+        self.reason = ''
+        self.replans = 0
+        self.collisions = 0
+        self.path: np.ndarray | None = None     # (n, 3) the plan being followed
+        self.last_result: PlanResult | None = None
+        self.last_plan_ms: float | None = None
+        self.last_replan_reason = ''
+        self.pose: tuple[float, float, float] | None = None
+        self.maps = 0
+        self._occupancy: np.ndarray | None = None
+        self._geometry: GridGeometry | None = None
+        self._marks: list[_Mark] = []
+        self._marks_version = 0
+        self._goal_seq = 0
+        self._pending: str | None = None        # replan reason waiting for the rate limit
+        self._announce = False                  # a status change not yet returned by step
+        self._last_plan_t = -math.inf
+        self._controller_line = ''              # last controller status seen
+        self._line_at_plan = ''                 # ... when the current path was made
+        self._cache_key = None
+        self._cache: tuple | None = None        # (cspace, labels)
+
+    # ----------------------------------------------------------------- inputs
+
+    def set_goal(self, x: float, y: float, now: float, frame_id: str = 'odom',
+                 extra=()) -> str | None:
+        """A new goal replaces the old one at once. ``extra``: the message's other
+        numbers (z, the quaternion: unused, but a goal holding NaN is a sender's bug).
+        Returns why it is invalid (NaN/Inf, a frame other than odom or ''), else None;
+        an invalid goal ends UNREACHABLE reason=invalid_goal."""
+        self._goal_seq += 1
+        self.goal = (float(x), float(y))
+        self.replans = self.collisions = 0
+        self.last_replan_reason = ''
+        self.path = None
+        self.last_result = None
+        self._pending = None
+        self._announce = True
+        self._last_plan_t = -math.inf
+        self._prune_marks(now)
+        problem = None
+        values = (x, y, *tuple(extra))
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+            problem = f'goal ({x}, {y}) holds NaN or Inf'
+        elif frame_id not in ODOM_FRAMES:
+            problem = f'goal is in frame {frame_id!r}, the planner works in odom'
+        if problem:
+            self.state, self.reason = UNREACHABLE, 'invalid_goal'
+            return problem
+        self.state, self.reason = WAITING, ''
+        return None
+
+    def update_map(self, occupancy, geometry: GridGeometry, now: float) -> None:
+        """The latest /map as [iy, ix] values -1..100. Raises PlanningConfigError on a
+        malformed grid (the old map stays). While following a plan, a map that closes a
+        cell along the rest of the path asks for a replan."""
+        occ = np.asarray(occupancy)
+        if occ.ndim != 2 or occ.shape[0] < 1 or occ.shape[1] < 1:
+            raise PlanningConfigError(f'map must be a non-empty 2-D grid, got shape {occ.shape}')
+        if not np.issubdtype(occ.dtype, np.integer):
+            raise PlanningConfigError(f'map values must be integers, got {occ.dtype}')
+        if occ.min() < UNKNOWN or occ.max() > OCCUPIED:
+            raise PlanningConfigError(f'map values must be -1..100, got {occ.min()}..{occ.max()}')
+        if not isinstance(geometry, GridGeometry):
+            raise PlanningConfigError(f'geometry must be a GridGeometry, got '
+                                      f'{type(geometry).__name__}')
+        self._occupancy = occ.astype(np.int8, copy=True)
+        self._geometry = geometry
+        self.maps += 1
+        self._cache_key = self._cache = None
+        if self.state == PLANNED and self.path is not None and self.pose is not None:
+            try:
+                cspace, _ = self._cspace((self.pose[:2], self.goal), now)
+            except Unreachable:         # the replan will say why
+                self._trigger('path_blocked')
+                return
+            if self._path_blocked(cspace):
+                self._trigger('path_blocked')
+
+    def update_pose(self, x: float, y: float, yaw: float, now: float) -> None:
+        """The robot's pose (odom). Non-finite values are ignored."""
+        if not all(math.isfinite(v) for v in (x, y, yaw)):
+            return
+        self.pose = (float(x), float(y), float(yaw))
+        if self.state == PLANNED and self.path is not None:
+            d, _ = _distance_to_polyline(self.path[:, :2], self.pose[:2])
+            if d > self.config.deviation_m:
+                self._trigger('deviation')
+
+    def add_obstacle_mark(self, x: float, y: float, now: float) -> bool:
+        """A contact point from the controller: an obstacle from now on, and, while a
+        plan is followed, a collision of this goal and a reason to replan. Returns
+        False for a non-finite point (ignored)."""
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return False
+        self._marks.append(_Mark(float(x), float(y), float(now), self._goal_seq))
+        self._marks_version += 1
+        self._prune_marks(now)
+        if self.state == PLANNED:
+            self.collisions += 1
+            self._trigger('collision_mark')
+        return True
+
+    def on_controller_status(self, line: str, now: float) -> None:
+        """The controller's status line. GOAL_REACHED for the current path's end ends the
+        goal; BLOCKED, COLLISION or FAILED for it asks for a replan, unless it repeats,
+        within min_replan_period_s of the plan, the line the controller had sent before
+        that plan (a report on the previous plan still in flight)."""
+        line = str(line).strip()
+        previous, self._controller_line = self._controller_line, line
+        state, values = parse_status(line)
+        if self.state != PLANNED or self.path is None:
+            return
+        goal = _goal_of(values)
+        end = self.path[-1, :2]
+        if goal is None or max(abs(goal[0] - end[0]), abs(goal[1] - end[1])) > GOAL_MATCH_M:
+            return                      # about another plan
+        if state == 'GOAL_REACHED':
+            self.state = SUCCEEDED
+            self._pending = None
+            self._announce = True
+        elif state in CONTROLLER_TRIGGERS:
+            stale = (line == self._line_at_plan
+                     and 0.0 <= now - self._last_plan_t < self.config.min_replan_period_s)
+            if not stale or line != previous:
+                self._trigger(CONTROLLER_TRIGGERS[state])
+
+    # -------------------------------------------------------------- decisions
+
+    def needs_replan(self, now: float) -> str | None:
+        """The reason to plan again now, or None (nothing to do, or rate-limited: the
+        reason waits). A clock that went back (a restarted simulation) lifts the limit."""
+        if self.state != PLANNED or self._pending is None:
+            return None
+        elapsed = now - self._last_plan_t
+        if 0.0 <= elapsed < self.config.min_replan_period_s:
+            return None
+        return self._pending
+
+    def step(self, now: float) -> Update | None:
+        """Act on what came in: the first plan once map and pose are there, a due replan,
+        the retry and collision bounds, status changes. Returns what to publish."""
+        cfg = self.config
+        if self.state == WAITING and self._occupancy is not None and self.pose is not None:
+            return self._attempt(now, '')
+        if self.state == PLANNED:
+            if self.collisions >= cfg.max_collisions:
+                return self._give_up('collisions', f'{self.collisions} collisions on the way '
+                                     f'to goal {self._goal_text()}')
+            reason = self.needs_replan(now)
+            if reason is not None:
+                if self.replans >= cfg.max_replans:
+                    return self._give_up('retries', f'{reason}, but the {cfg.max_replans} '
+                                         f'replans allowed per goal are used up')
+                self.replans += 1
+                return self._attempt(now, reason)
+        if self._announce:
+            self._announce = False
+            stop = self.state in (WAITING, UNREACHABLE)
+            return Update(self.status_line(), EMPTY_PATH if stop else None)
+        return None
+
+    def plan(self, start=None, now: float = 0.0) -> PlanResult:
+        """Plan from ``start`` (x, y), default the latest pose, to the goal on the latest
+        map; the result becomes the current path. Raises astar.Unreachable (reason
+        start_blocked, goal_blocked, no_path or goal_outside), PlanningConfigError when
+        there is no goal, map or start."""
+        t0 = time.perf_counter()
+        cfg = self.config
+        if self.goal is None or self._occupancy is None:
+            raise PlanningConfigError('plan needs a goal and a map')
+        if start is None:
+            if self.pose is None:
+                raise PlanningConfigError('plan needs a start or a pose')
+            start = self.pose[:2]
+        start = (float(start[0]), float(start[1]))
+        if not all(math.isfinite(v) for v in start):
+            raise PlanningConfigError(f'start {start} is not finite')
+        goal = self.goal
+        cspace, labels = self._cspace((start, goal), now)
+        geo = cspace.geometry
+        cost = cspace.cost
+        s_cell = geo.world_to_cell(*start)
+        g_cell = geo.world_to_cell(*goal)
+        start_snap = 0.0
+        if not np.isfinite(cost[s_cell]):
+            s_cell = nearest_passable(cost, s_cell)
+            start_snap = math.inf if s_cell is None else math.dist(start,
+                                                                   geo.cell_to_world(*s_cell))
+            if start_snap > cfg.start_snap_m:
+                raise Unreachable('start_blocked', f'no passable cell within '
+                                  f'{cfg.start_snap_m} m of the start {_xy(start)}')
+        goal_snap = 0.0
+        if not np.isfinite(cost[g_cell]):
+            g_cell = self._snap_goal(cspace, labels, goal, g_cell, labels[s_cell])
+            if g_cell is None:
+                raise Unreachable('goal_blocked', f'no passable cell within '
+                                  f'{cfg.goal_snap_m} m of the goal {_xy(goal)}')
+            goal_snap = math.dist(goal, geo.cell_to_world(*g_cell))
+        if labels[s_cell] != labels[g_cell]:
+            raise Unreachable('no_path', f'goal {_xy(goal)} lies in a region the start '
+                              f'{_xy(start)} does not connect to')
+        result = astar_plan(cost, s_cell, g_cell, cfg.search_factor)
+        corners = smooth_path(result.path, cost, geo, spacing_m=None)
+        points = [tuple(p) for p in corners]
+        if start_snap:
+            points.insert(0, start)
+        else:
+            points[0] = start
+        if not goal_snap:
+            if len(points) == 1:
+                points.append(goal)
+            else:
+                points[-1] = goal
+        dense = densify(np.array(points, dtype=float), cfg.waypoint_spacing_m)
+        yaw0 = self.pose[2] if self.pose is not None else 0.0
+        poses = _poses(dense, yaw0)
+        length = float(np.hypot(*np.diff(dense, axis=0).T).sum()) if len(dense) > 1 else 0.0
+        ms = (time.perf_counter() - t0) * 1e3
+        res = PlanResult(poses, length, float(result.cost) * geo.resolution, start_snap,
+                         goal_snap, result.expanded, ms, cost.shape)
+        self.path = poses
+        self.last_result = res
+        self.last_plan_ms = ms
+        return res
+
+    # ------------------------------------------------------------------ views
+
+    def status_line(self) -> str:
+        """The /planner/status line of the contract (goal as received, %.3f)."""
+        if self.state == IDLE or self.goal is None:
+            return IDLE
+        g = self._goal_text()
+        if self.state == PLANNED and self.last_result is not None:
+            r = self.last_result
+            return (f'PLANNED goal={g} length={r.length_m:.2f} cost={r.cost:.2f} '
+                    f'replans={self.replans}')
+        if self.state == UNREACHABLE:
+            return f'UNREACHABLE goal={g} reason={self.reason}'
+        return f'{self.state} goal={g}'
+
+    def diagnostics(self) -> dict:
+        r = self.last_result
+        return {
+            'state': self.state,
+            'goal': self._goal_text() if self.goal else '',
+            'reason': self.reason,
+            'last_plan_ms': '' if self.last_plan_ms is None else f'{self.last_plan_ms:.1f}',
+            'replans': self.replans,
+            'last_replan_reason': self.last_replan_reason,
+            'collisions': self.collisions,
+            'collision_marks': len(self._marks),
+            'path_poses': 0 if self.path is None else len(self.path),
+            'path_length_m': '' if r is None else f'{r.length_m:.2f}',
+            'start_snap_m': '' if r is None else f'{r.start_snap_m:.3f}',
+            'goal_snap_m': '' if r is None else f'{r.goal_snap_m:.3f}',
+            'grid_cells': '' if r is None else f'{r.grid_shape[0]}x{r.grid_shape[1]}',
+            'maps': self.maps,
+        }
+
+    @property
+    def marks(self) -> list[tuple[float, float]]:
+        return [(m.x, m.y) for m in self._marks]
+
+    def planning_grid(self, points, now: float = 0.0) -> ConfigurationSpace:
+        """The configuration space a plan between ``points`` would search (padded map,
+        marks drawn, inflated): for tests and tools."""
+        return self._cspace(points, now)[0]
+
+    # -------------------------------------------------------------- internals
+
+    def _goal_text(self) -> str:
+        return f'{self.goal[0]:.3f},{self.goal[1]:.3f}'
+
+    def _trigger(self, reason: str) -> None:
+        if self._pending is None:
+            self._pending = reason
+
+    def _give_up(self, reason: str, message: str) -> Update:
+        self.state, self.reason = UNREACHABLE, reason
+        self.path = None
+        self._pending = None
+        self._announce = False
+        return Update(self.status_line(), EMPTY_PATH, f'giving up: {message}', True)
+
+    def _attempt(self, now: float, reason: str) -> Update:
+        self._last_plan_t = now
+        self._pending = None
+        self._announce = False
+        self._line_at_plan = self._controller_line
+        if reason:
+            self.last_replan_reason = reason
+        what = f'replan ({reason})' if reason else 'plan'
+        try:
+            r = self.plan(now=now)
+        except Unreachable as err:
+            self.state, self.reason = UNREACHABLE, err.reason
+            self.path = None
+            return Update(self.status_line(), EMPTY_PATH, f'{what} failed: {err}', True)
+        self.state, self.reason = PLANNED, ''
+        notes = []
+        if r.start_snap_m:
+            notes.append(f'start in the inflated zone: searching from a passable cell '
+                         f'{r.start_snap_m:.2f} m away')
+        if r.goal_snap_m:
+            notes.append(f'goal cell impassable: moved {r.goal_snap_m:.2f} m to '
+                         f'{_xy(r.poses[-1, :2])}')
+        message = (f'{what}: {len(r.poses)} poses, {r.length_m:.2f} m, '
+                   f'{r.plan_time_ms:.0f} ms' + ''.join(f'; {n}' for n in notes))
+        return Update(self.status_line(), r.poses, message, bool(notes))
+
+    def _prune_marks(self, now: float) -> None:
+        cfg = self.config
+        keep = [m for m in self._marks
+                if m.goal == self._goal_seq or 0.0 <= now - m.t <= cfg.mark_lifetime_s]
+        if cfg.mark_lifetime_s == 0.0:
+            keep = [m for m in keep if m.goal == self._goal_seq]
+        keep = keep[-cfg.max_marks:] if cfg.max_marks else []
+        if len(keep) != len(self._marks):
+            self._marks = keep
+            self._marks_version += 1
+
+    def _window(self, points) -> tuple[GridGeometry, tuple[int, int, int, int]]:
+        """The planning grid: the map's lattice over the map and the points with the
+        margin, capped at max_grid_m. Returns its geometry and (y0, y1, x0, x1) in map
+        cells (may extend beyond the map)."""
+        cfg = self.config
+        geo = self._geometry
+        res = geo.resolution
+        h, w = self._occupancy.shape
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        pad = cfg.pad_margin_m
+        need_x = (math.floor((pts[:, 0].min() - pad - geo.origin_x) / res),
+                  math.floor((pts[:, 0].max() + pad - geo.origin_x) / res) + 1)
+        need_y = (math.floor((pts[:, 1].min() - pad - geo.origin_y) / res),
+                  math.floor((pts[:, 1].max() + pad - geo.origin_y) / res) + 1)
+        n_max = max(1, math.floor(cfg.max_grid_m / res + 1e-9))
+        spans = []
+        for (lo_need, hi_need), size in ((need_y, h), (need_x, w)):
+            if hi_need - lo_need > n_max:
+                raise Unreachable('goal_outside', f'start and goal lie more than '
+                                  f'{cfg.max_grid_m - 2 * pad:.1f} m apart (max_grid_m)')
+            # whole blocks of cells: a robot that moved a little keeps the same window,
+            # so the cached configuration space serves the next check or plan too
+            q_lo = lo_need // WINDOW_STEP * WINDOW_STEP
+            q_hi = -(-hi_need // WINDOW_STEP) * WINDOW_STEP
+            if q_hi - q_lo <= n_max:
+                lo_need, hi_need = q_lo, q_hi
+            lo, hi = min(lo_need, 0), max(hi_need, size)
+            if hi - lo > n_max:         # crop the map to n_max cells round start and goal
+                lo = (lo_need + hi_need) // 2 - n_max // 2
+                lo = max(min(lo, hi - n_max), min(lo_need, 0))
+                lo = max(min(lo, lo_need), hi_need - n_max)
+                hi = lo + n_max
+            spans.append((lo, hi))
+        (y0, y1), (x0, x1) = spans
+        window = GridGeometry(res, geo.origin_x + x0 * res, geo.origin_y + y0 * res)
+        return window, (y0, y1, x0, x1)
+
+    def _cspace(self, points, now: float) -> tuple[ConfigurationSpace, np.ndarray]:
+        """Padded, marked, inflated planning grid and its 4-connected labels (cached
+        until the map, the marks or the window change)."""
+        self._prune_marks(now)
+        geometry, (y0, y1, x0, x1) = self._window(points)
+        key = (self.maps, self._marks_version, y0, y1, x0, x1)
+        if key == self._cache_key and self._cache is not None:
+            return self._cache
+        h, w = self._occupancy.shape
+        occ = np.full((y1 - y0, x1 - x0), UNKNOWN, dtype=np.int8)
+        sy0, sy1, sx0, sx1 = max(y0, 0), min(y1, h), max(x0, 0), min(x1, w)
+        if sy1 > sy0 and sx1 > sx0:
+            occ[sy0 - y0:sy1 - y0, sx0 - x0:sx1 - x0] = self._occupancy[sy0:sy1, sx0:sx1]
+        self._draw_marks(occ, geometry)
+        cspace = inflate(occ, geometry, self.config.cspace)
+        labels, _ = ndimage.label(cspace.passable)      # 4-connected by default
+        self._cache_key, self._cache = key, (cspace, labels)
+        return self._cache
+
+    def _draw_marks(self, occ: np.ndarray, geo: GridGeometry) -> None:
+        r = self.config.mark_radius_m
+        res = geo.resolution
+        h, w = occ.shape
+        n = math.ceil(r / res) + 1
+        for m in self._marks:
+            cy, cx = geo.world_to_cell(m.x, m.y)
+            y0, y1, x0, x1 = max(cy - n, 0), min(cy + n + 1, h), max(cx - n, 0), min(cx + n + 1, w)
+            if y1 <= y0 or x1 <= x0:
+                continue                # outside the planning grid
+            yy, xx = np.mgrid[y0:y1, x0:x1]
+            wx = geo.origin_x + (xx + 0.5) * res
+            wy = geo.origin_y + (yy + 0.5) * res
+            disc = np.hypot(wx - m.x, wy - m.y) <= r
+            if y0 <= cy < y1 and x0 <= cx < x1:
+                disc[cy - y0, cx - x0] = True       # the contact cell itself, always
+            occ[y0:y1, x0:x1][disc] = OCCUPIED
+
+    def _snap_goal(self, cspace, labels, goal, cell, component):
+        """Nearest passable cell to the goal point within goal_snap_m, preferring the
+        start's region; None if there is none."""
+        r = self.config.goal_snap_m
+        geo = cspace.geometry
+        res = geo.resolution
+        h, w = cspace.shape
+        n = math.ceil(r / res) + 1
+        y0, y1 = max(cell[0] - n, 0), min(cell[0] + n + 1, h)
+        x0, x1 = max(cell[1] - n, 0), min(cell[1] + n + 1, w)
+        yy, xx = np.mgrid[y0:y1, x0:x1]
+        d = np.hypot(geo.origin_x + (xx + 0.5) * res - goal[0],
+                     geo.origin_y + (yy + 0.5) * res - goal[1])
+        ok = cspace.passable[y0:y1, x0:x1] & (d <= r + 1e-9)
+        reachable = ok & (labels[y0:y1, x0:x1] == component)
+        if reachable.any():
+            ok = reachable
+        if not ok.any():
+            return None
+        k = np.argmin(np.where(ok, d, np.inf))
+        iy, ix = np.unravel_index(k, d.shape)
+        return int(iy + y0), int(ix + x0)
+
+    def _path_blocked(self, cspace: ConfigurationSpace) -> bool:
+        """Does the rest of the path, from the robot on, cross an impassable cell? The
+        leading impassable cells within start_snap_m of the robot are excused when the
+        robot itself stands in one (it is backing out of the inflated zone)."""
+        geo = cspace.geometry
+        cost = cspace.cost
+        h, w = cost.shape
+        pts = self.path[:, :2]
+        robot = self.pose[:2]
+        _, i = _distance_to_polyline(pts, robot)
+        rest = [robot] + [tuple(p) for p in pts[i + 1:]]
+        if len(rest) == 1:
+            rest.append(tuple(pts[-1]))
+        cells = [geo.world_to_cell(*rest[0])]
+        for a, b in itertools.pairwise(rest):
+            cells.extend(segment_cells(geo.world_to_cell(*a), geo.world_to_cell(*b))[1:])
+        escaping = True
+        for cy, cx in cells:
+            if not (0 <= cy < h and 0 <= cx < w):
+                escaping = False
+                continue                # beyond the map: unknown, nothing new there
+            if math.isfinite(cost[cy, cx]):
+                escaping = False
+                continue
+            if escaping and math.dist(geo.cell_to_world(cy, cx), robot) <= \
+                    self.config.start_snap_m:
+                continue
+            return True
+        return False
+
+
+def _xy(p) -> str:
+    return f'({p[0]:.3f}, {p[1]:.3f})'
+
+
+CONFIG_FIELDS = tuple(f.name for f in fields(PlannerConfig) if f.name != 'cspace')

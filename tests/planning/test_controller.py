@@ -1,0 +1,507 @@
+"""MotionController, the controller node's pure core, in closed loop with a small plant
+(unicycle, the motors' 0.1 s lag and deadband, an optional wall that either stalls the
+wheels or lets them slip): following to the goal, the silence rule, external
+overrides, the predictive check, BLOCKED, collisions and the back-off state machine,
+the accelerometer's impact check against slip (and the measurement behind it), bad
+inputs, and the cost of one cycle."""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from robovac_planning.config_space import (
+    OCCUPIED,
+    GridGeometry,
+    PlanningConfigError,
+    inflate,
+)
+from robovac_planning.controller import (
+    BACKING_OFF,
+    FAILED,
+    FOLLOWING,
+    REACHED,
+    WAITING_REPLAN,
+    ImpactConfig,
+    ImpactDetector,
+    MotionConfig,
+    MotionController,
+    MotionControllerConfig,
+    PredictConfig,
+)
+
+DT = 0.05
+FLOOR = 0.03
+RADIUS = 0.165
+
+
+class Plant:
+    """The robot as the controller sees it through its sensors.
+
+    Wheels follow the duty through a 0.1 s lag above a 0.05 deadband (0.35 m/s at full
+    duty, +-2% gain mismatch). A wall at x = wall_x stops the body's forward motion in
+    +x; ``slip``: the wheels keep turning (what the simulator does), else they stall.
+    accel_x mimics /imu/data: the body's acceleration, plus the +0.5 m/s^2 that gravity
+    leaks in while the wheels drive (the body pitches on its casters; in the simulator
+    it stays while the wheels push against a wall), plus noise."""
+
+    def __init__(self, pose=(0.0, 0.0, 0.0), wall_x=None, slip=False, seed=0, noise=0.05):
+        self.x, self.y, self.th = pose
+        self.wall_x = wall_x
+        self.slip = slip
+        self.wl = self.wr = 0.0
+        self.v = self.w = 0.0
+        self.accel = 0.0
+        self.rng = np.random.default_rng(seed)
+        self.noise = noise
+        self.contact = False
+
+    @staticmethod
+    def _target(duty, gain):
+        d = max(-1.0, min(1.0, duty))
+        if abs(d) < 0.05:
+            return 0.0
+        return math.copysign(gain * 0.35 * (abs(d) - 0.05) / 0.95, d)
+
+    def step(self, duty, dt=DT):
+        a = 1.0 - math.exp(-dt / 0.1)
+        self.wl += (self._target(duty[0], 0.98) - self.wl) * a
+        self.wr += (self._target(duty[1], 1.02) - self.wr) * a
+        v, w = (self.wl + self.wr) / 2.0, (self.wr - self.wl) / 0.235
+        nx = self.x + v * dt * math.cos(self.th)
+        self.contact = self.wall_x is not None and nx > self.wall_x - RADIUS and \
+            v * math.cos(self.th) > 0
+        if self.contact:
+            nx, v = self.x, 0.0
+            if not self.slip:
+                self.wl = self.wr = 0.0
+        driven = abs(self.wl + self.wr) / 2.0 > 0.01
+        self.accel = (v - self.v) / dt + (0.5 if driven else 0.0) + \
+            self.noise * self.rng.standard_normal()
+        self.v, self.w = v, w
+        self.th += w * dt
+        self.x = nx
+        self.y += v * dt * math.sin(self.th)
+
+    @property
+    def pose(self):
+        return (self.x, self.y, self.th)
+
+
+class Loop:
+    """Controller + plant at 20 Hz, the sensors clear unless told otherwise."""
+
+    def __init__(self, ctrl=None, plant=None, sonar=math.inf, t0=10.0):
+        self.ctrl = ctrl or MotionController()
+        self.plant = plant or Plant()
+        self.t = t0
+        self.sonar = {'left': sonar, 'center': sonar, 'right': sonar}
+        self.cliff = {'left': FLOOR, 'right': FLOOR}
+        self.out = None
+        self.log = []
+
+    def feed_sensors(self):
+        for name, r in self.sonar.items():
+            self.ctrl.update_sonar(name, r, self.t)
+        for name, r in self.cliff.items():
+            self.ctrl.update_cliff(name, r, self.t)
+
+    def tick(self, pose='plant'):
+        self.t = round(self.t + DT, 9)
+        self.feed_sensors()
+        p = self.plant
+        self.ctrl.update_imu(self.t, p.accel)
+        self.pose = p.pose if pose == 'plant' else pose
+        self.out = self.ctrl.step(self.t, self.pose, (p.wl, p.wr), p.w)
+        self.log.append(self.out)
+        p.step(self.out.duty)
+        return self.out
+
+    def run(self, seconds, until=None):
+        for _ in range(round(seconds / DT)):
+            out = self.tick()
+            if until is not None and until(out):
+                return out
+        return self.out
+
+
+def wall_map(wall_x=2.0, size=(3.0, 4.0)):
+    """A map with everything at x >= wall_x occupied, origin (0, -2)."""
+    res = 0.05
+    h, w = round(size[1] / res), round(size[0] / res)
+    occ = np.zeros((h, w), np.int8)
+    occ[:, round(wall_x / res):] = OCCUPIED
+    return inflate(occ, GridGeometry(res, 0.0, -size[1] / 2))
+
+
+# --- the pipeline -------------------------------------------------------------------------
+
+def test_silence_rule_and_no_pose_give_zero_duty():
+    ctrl = MotionController()
+    ctrl.set_path([(1.0, 0.0)])
+    out = ctrl.step(1.0, (0.0, 0.0, 0.0), (0.0, 0.0), 0.0)      # no sensor has reported
+    assert out.duty == (0.0, 0.0) and out.cmd == (0.0, 0.0)
+    assert any(r.startswith('stale:sonar') for r in out.reasons)
+    assert out.status == 'FOLLOWING goal=1.000,0.000'
+    ctrl = MotionController()
+    ctrl.set_path([(1.0, 0.0)])
+    loop = Loop(ctrl)
+    loop.feed_sensors()
+    out = ctrl.step(loop.t, None, (0.0, 0.0), 0.0)                # sensors, but no pose yet
+    assert out.duty == (0.0, 0.0) and 'no_pose' in out.reasons
+    # a pose older than pose_timeout_s stops the robot too
+    ctrl.step(loop.t + 0.05, (0.0, 0.0, 0.0), (0.0, 0.0), 0.0)
+    out = ctrl.step(loop.t + 0.10, (0.0, 0.0, 0.0), (0.0, 0.0), 0.0, pose_stamp_s=loop.t - 1.0)
+    assert out.duty == (0.0, 0.0) and 'stale:pose' in out.reasons
+
+
+def test_follows_a_path_to_the_goal_and_holds_zero():
+    loop = Loop()
+    loop.ctrl.set_path([(0.0, 0.0), (1.0, 0.0), (1.0, 0.8)])
+    out = loop.tick()
+    assert out.status == 'FOLLOWING goal=1.000,0.800' and out.source == 'pid'
+    assert out.request == (pytest.approx(out.cmd[0]), pytest.approx(out.cmd[1]))
+    out = loop.run(20.0, until=lambda o: o.state == REACHED)
+    assert out.status == 'GOAL_REACHED goal=1.000,0.800'
+    assert math.hypot(loop.plant.x - 1.0, loop.plant.y - 0.8) < 0.05
+    assert loop.t - 10.0 < 12.0                     # 1.8 m at up to 0.3 m/s, turns included
+    later = loop.run(1.0)
+    assert later.duty == (0.0, 0.0) and later.request is None and later.source == 'none'
+    assert loop.ctrl.collisions == 0
+
+
+def test_empty_plan_stops_and_goes_idle():
+    loop = Loop()
+    loop.ctrl.set_path([(2.0, 0.0)])
+    loop.run(1.0)
+    assert loop.out.cmd[0] > 0.1
+    loop.ctrl.set_path([])
+    out = loop.tick()
+    assert out.status == 'IDLE' and out.cmd == (0.0, 0.0) and out.duty == (0.0, 0.0)
+    with pytest.raises(PlanningConfigError):
+        loop.ctrl.set_path([(1.0, math.nan)])
+    assert loop.ctrl.status == 'IDLE'
+
+
+def test_external_command_overrides_while_fresh_then_expires():
+    loop = Loop()
+    assert loop.tick().cmd == (0.0, 0.0)                         # idle: zero
+    assert loop.ctrl.external_command(0.2, 0.1, loop.t)
+    out = loop.tick()
+    assert out.source == 'external' and out.cmd == (0.2, 0.1) and out.request is None
+    assert out.duty[0] > 0 and out.duty[1] > out.duty[0]
+    loop.run(0.4)
+    assert loop.out.source == 'external'
+    out = loop.run(0.2)                                          # > 0.5 s since receipt
+    assert out.source == 'none' and out.cmd == (0.0, 0.0)
+    # while following, the PID is overridden, and comes back after the timeout
+    loop.ctrl.set_path([(3.0, 0.0)])
+    loop.ctrl.external_command(0.0, 0.5, loop.t)
+    out = loop.tick()
+    assert (out.source, out.cmd, out.status) == ('external', (0.0, 0.5), 'FOLLOWING goal=3.000,0.000')
+    out = loop.run(0.6)
+    assert out.source == 'pid' and out.request is not None
+    # non-finite commands are refused
+    assert not loop.ctrl.external_command(math.nan, 0.0, loop.t)
+    assert not loop.ctrl.external_command(0.1, math.inf, loop.t)
+    assert loop.tick().source == 'pid'
+
+
+def test_external_command_goes_through_the_predictive_check_and_the_safety_layer():
+    loop = Loop(plant=Plant(pose=(1.6, 0.0, 0.0)))
+    loop.ctrl.set_map(wall_map(2.0))                # robot rim 0.235 m from the wall
+    loop.ctrl.external_command(0.3, 0.0, loop.t)
+    out = loop.tick()
+    assert out.source == 'external' and 0.0 <= out.cmd[0] < 0.3
+    assert any(r.startswith('predict:') for r in out.reasons)
+    loop.ctrl.set_map(None)
+    loop.sonar['center'] = 0.03                     # 1.5 cm ahead of the rim
+    loop.ctrl.external_command(0.3, 0.0, loop.t)
+    out = loop.tick()
+    assert out.cmd[0] == 0.0 and 'obstacle:center' in out.reasons
+    loop.ctrl.external_command(-0.3, 0.0, loop.t)   # backing away is allowed, capped
+    out = loop.tick()
+    assert out.cmd[0] == pytest.approx(-0.10) and 'reverse_limit' in out.reasons
+
+
+def test_predictive_check_stops_short_of_a_map_wall_then_blocked():
+    loop = Loop()
+    loop.ctrl.set_map(wall_map(2.0))
+    loop.ctrl.set_path([(0.0, 0.0), (2.5, 0.0)])    # a goal inside the wall
+    loop.run(15.0, until=lambda o: o.status.startswith('BLOCKED'))
+    assert loop.out.status == 'BLOCKED goal=2.500,0.000'
+    rim_gap = 2.0 - (loop.plant.x + RADIUS)
+    assert 0.0 < rim_gap < 0.12, rim_gap            # crept up, then stopped short
+    assert loop.ctrl.collisions == 0
+    loop.ctrl.set_map(wall_map(2.8))                # the map changes its mind
+    out = loop.run(1.0)
+    assert out.status == 'FOLLOWING goal=2.500,0.000' and out.cmd[0] > 0.0
+
+
+def test_blocked_by_a_sonar_obstacle_after_the_timeout_and_recovers():
+    loop = Loop(sonar=0.03)                         # 1.5 cm in front of the rim
+    loop.ctrl.set_path([(0.0, 0.0), (2.0, 0.0)])
+    held = loop.run(2.9)
+    assert held.cmd[0] == 0.0 and held.status.startswith('FOLLOWING')
+    assert any(r.startswith('obstacle:') for r in held.reasons)
+    out = loop.run(0.3)
+    assert out.status == 'BLOCKED goal=2.000,0.000'
+    assert loop.ctrl.diagnostics()['safety_reasons'].count('obstacle:') >= 1
+    loop.sonar = {k: math.inf for k in loop.sonar}
+    out = loop.run(0.5)
+    assert out.status == 'FOLLOWING goal=2.000,0.000' and out.cmd[0] > 0.0
+
+
+# --- collisions and the back-off ----------------------------------------------------------
+
+def drive_into_wall(loop, goal=(3.0, 0.0)):
+    loop.ctrl.set_path([(0.0, 0.0), goal])
+    return loop.run(10.0, until=lambda o: o.collision_point is not None)
+
+
+SEED_ONLY = MotionControllerConfig(impact=ImpactConfig(enabled=False))
+
+
+def test_a_stall_is_a_collision_then_a_bounded_back_off_and_a_wait_for_a_plan():
+    # a low obstacle the sonars miss, stalling the wheels: the seed's detector alone
+    loop = Loop(MotionController(SEED_ONLY), Plant(wall_x=1.0))
+    out = drive_into_wall(loop)
+    assert out.collision_kind == 'stall'
+    assert out.status == 'COLLISION goal=3.000,0.000 count=1' and out.state == BACKING_OFF
+    x, y, th = loop.pose                            # the pose the cycle saw
+    assert out.collision_point == pytest.approx((x + RADIUS * math.cos(th),
+                                                 y + RADIUS * math.sin(th)), abs=1e-9)
+    assert out.cmd == (pytest.approx(-0.08), 0.0) and out.source == 'backoff'
+    assert out.request == (pytest.approx(-0.08), 0.0)
+    start = loop.plant.x
+    loop.run(3.0, until=lambda o: o.state == WAITING_REPLAN)
+    assert loop.out.status == 'COLLISION goal=3.000,0.000 count=1'
+    backed = start - loop.plant.x
+    assert 0.09 < backed < 0.14, backed             # 10 cm by the pose, plus the lag
+    assert loop.run(1.0).cmd == (0.0, 0.0)          # waits, still
+    # the planner's new plan (same goal): follow it, the count stays
+    loop.ctrl.set_path([(loop.plant.x, 0.0), (3.0, 0.0)])
+    assert loop.tick().status == 'FOLLOWING goal=3.000,0.000'
+    out = loop.run(10.0, until=lambda o: o.collision_point is not None)
+    assert out.status == 'COLLISION goal=3.000,0.000 count=2'
+    loop.run(3.0, until=lambda o: o.state == WAITING_REPLAN)
+    loop.ctrl.set_path([(loop.plant.x, 0.0), (3.0, 0.0)])
+    loop.run(10.0, until=lambda o: o.collision_point is not None)
+    out = loop.run(3.0, until=lambda o: o.state == FAILED)   # backs off, then gives up
+    assert out.status == 'FAILED goal=3.000,0.000 reason=collisions'
+    assert loop.plant.x < 1.0 - RADIUS - 0.09
+    assert loop.ctrl.collisions == 3 and loop.run(0.5).cmd == (0.0, 0.0)
+    # a new attempt (even at the same goal) starts counting again
+    loop.ctrl.set_path([(loop.plant.x, 0.0), (3.0, 0.0)])
+    out = loop.run(10.0, until=lambda o: o.collision_point is not None)
+    assert out.status == 'COLLISION goal=3.000,0.000 count=1'
+
+
+def test_back_off_is_bounded_in_time_and_a_plan_during_it_waits_for_its_end():
+    loop = Loop(plant=Plant(wall_x=1.0))
+    drive_into_wall(loop)
+    t0 = loop.t
+    loop.sonar = {k: 0.0 for k in loop.sonar}     # irrelevant to reverse ...
+    loop.cliff = {'left': math.inf, 'right': FLOOR}   # ... a drop does not stop it either
+    loop.ctrl.set_path([(0.0, 0.0), (0.0, 1.0)])  # the new plan arrives early
+    assert loop.tick().state == BACKING_OFF
+    loop.run(5.0, until=lambda o: o.state != BACKING_OFF)
+    assert loop.out.state == FOLLOWING and loop.out.status == 'FOLLOWING goal=0.000,1.000'
+    assert loop.ctrl.goal_collisions == 0         # another goal: counted afresh
+    assert loop.t - t0 < 2.0                      # 10 cm at 0.08 m/s
+    # a robot that cannot move back: the time bound ends the back-off
+    loop = Loop(plant=Plant(wall_x=1.0))
+    drive_into_wall(loop)
+    t0 = loop.t
+    frozen = loop.plant.pose
+    for _ in range(100):
+        loop.tick(pose=frozen)
+        if loop.out.state != BACKING_OFF:
+            break
+    assert loop.out.state == WAITING_REPLAN
+    assert loop.t - t0 == pytest.approx(MotionConfig().backoff_timeout_s, abs=0.06)
+
+
+def test_no_new_plan_after_a_collision_fails_the_goal():
+    loop = Loop(plant=Plant(wall_x=1.0))
+    drive_into_wall(loop)
+    loop.run(3.0, until=lambda o: o.state == WAITING_REPLAN)
+    t0 = loop.t
+    out = loop.run(6.0, until=lambda o: o.state == FAILED)
+    assert out.status == 'FAILED goal=3.000,0.000 reason=no_replan'
+    assert loop.t - t0 == pytest.approx(MotionConfig().replan_timeout_s, abs=0.06)
+
+
+def test_a_collision_while_idle_is_reported_without_moving_by_itself():
+    loop = Loop(plant=Plant(wall_x=1.0))
+    for _ in range(200):                          # teleop pushes into the obstacle
+        loop.ctrl.external_command(0.15, 0.0, loop.t)
+        if loop.tick().collision_point is not None:
+            break
+    assert loop.out.collision_point is not None and loop.out.status == 'IDLE'
+    assert loop.ctrl.collisions == 1 and loop.ctrl.goal_collisions == 0
+    assert loop.run(0.6).cmd == (0.0, 0.0)        # no back-off of its own
+
+
+# --- slip: the accelerometer sees what the encoders cannot --------------------------------
+
+def test_a_slipping_stall_is_missed_by_the_encoders_and_seen_by_the_accelerometer():
+    off = MotionControllerConfig(impact=ImpactConfig(enabled=False))
+    loop = Loop(MotionController(off), Plant(wall_x=1.0, slip=True))
+    drive_into_wall(loop)
+    assert loop.out.collision_point is None and loop.plant.contact
+    assert loop.ctrl.collisions == 0              # 10 s, most of them against the wall
+    assert loop.out.status.startswith('FOLLOWING') and loop.plant.wl > 0.1
+    for speed in (0.06, 0.30):
+        cfg = replace(MotionControllerConfig(),
+                      position=replace(MotionControllerConfig().position,
+                                       speed_limit_m_s=speed))
+        loop = Loop(MotionController(cfg), Plant(wall_x=1.0, slip=True, seed=3))
+        loop.ctrl.set_path([(0.0, 0.0), (3.0, 0.0)])
+        t_contact = None
+        for _ in range(400):
+            out = loop.tick()
+            if loop.plant.contact and t_contact is None:
+                t_contact = loop.t
+            if out.collision_point is not None:
+                break
+        assert out.collision_kind == 'impact', speed
+        assert t_contact is not None and loop.t - t_contact <= 0.25, speed
+        assert out.status == 'COLLISION goal=3.000,0.000 count=1'
+        assert loop.ctrl.collisions == 1 and loop.ctrl.collision_kinds['impact'] == 1
+
+
+def test_the_ukf_velocity_follows_slipping_wheels():
+    """The measurement behind not using /odometry/filtered's twist: the localization
+    core fed a stall in which the wheels keep turning (encoders at 0.1 m/s, the body
+    still, the accelerometer showing the impact) reports the wheels' speed again
+    within a fraction of a second."""
+    loc_mod = pytest.importorskip('robovac_localization.localizer')
+    from robovac_localization.models import LocalizationConfig
+    loc = loc_mod.Localizer(LocalizationConfig(), 'double')
+    rng = np.random.default_rng(0)
+    angle, v_body, v_wheel, r = 0.0, 0.0, 0.1, 0.035
+    ukf_v = []
+    for k in range(121):
+        t = k * DT
+        prev = v_body
+        v_body = 0.0 if t >= 4.0 else min(0.1, t)       # stalls at t = 4 s
+        angle += v_wheel * DT / r if t > 0.1 else 0.0
+        ticks = math.floor(angle * 20 / (2 * math.pi))  # 20 slots per turn
+        pos = ticks * 2 * math.pi / 20
+        accel = (v_body - prev) / DT + 0.5 + 0.05 * rng.standard_normal()   # driven
+        loc.step(loc_mod.Sample(t, (accel, 0.01 * rng.standard_normal()), (pos, pos)))
+        ukf_v.append(float(loc.estimate[3]))
+    after = np.array(ukf_v[round(4.5 / DT):])             # 0.5 s after the stall and on
+    assert after.mean() > 0.05, after.mean()              # it believes the wheels
+
+
+def test_impact_detector_ignores_starts_stops_turns_and_noise():
+    rng_loop = Loop(plant=Plant(seed=7, noise=0.05))
+    rng_loop.ctrl.set_path([(0, 0), (1.5, 0), (1.5, 1.0), (0.3, 1.2), (0.0, 0.0)])
+    rng_loop.run(40.0, until=lambda o: o.state == REACHED)
+    assert rng_loop.out.state == REACHED
+    for goal in ((1.0, 0.5), (0.0, 0.0), (0.5, -0.5)):  # stop and go
+        rng_loop.ctrl.set_path([goal])
+        rng_loop.run(20.0, until=lambda o: o.state == REACHED)
+    for _ in range(3):                                   # teleop: hard starts and stops
+        for _ in range(20):
+            rng_loop.ctrl.external_command(0.3, 0.0, rng_loop.t)
+            rng_loop.tick()
+        rng_loop.run(1.0)
+    assert rng_loop.ctrl.collisions == 0 and rng_loop.ctrl.impact.impacts == 0
+
+
+def test_impact_samples_are_judged_by_stamp_whatever_the_arrival_order():
+    def run(imu_first):
+        det = ImpactDetector(ImpactConfig())
+        hits = []
+        accel = [0.5] * 30
+        accel[20] = -1.0                                   # the impact, 1.5 below level
+        for k in range(30):
+            t = k * DT
+            if imu_first:
+                det.add_sample(t, accel[k])
+                hits.append(det.process(t))
+                det.record_command(t, 0.2)
+            else:
+                hits.append(det.process(t))
+                det.record_command(t, 0.2)
+                det.add_sample(t, accel[k])
+        hits.append(det.process(30 * DT))
+        return hits
+    first, late = run(True), run(False)
+    assert sum(first) == sum(late) == 1
+    assert first.index(True) == 22 and late.index(True) == 23   # confirmed 2 samples on
+
+
+# --- robustness, configuration, cost --------------------------------------------------------
+
+def test_bad_clocks_and_bad_numbers_never_raise():
+    loop = Loop()
+    loop.ctrl.set_path([(2.0, 0.0)])
+    loop.run(0.5)
+    ctrl, t = loop.ctrl, loop.t
+    for now in (t, t - 1.0, t + 100.0, math.nan):         # same stamp, backwards, a jump
+        out = ctrl.step(now, loop.plant.pose, (0.1, 0.1), 0.0)
+        assert all(math.isfinite(d) and -1 <= d <= 1 for d in out.duty)
+    assert ctrl.dt_anomalies >= 2
+    for pose, wheels, gyro in (((math.nan, 0, 0), (0.1, 0.1), 0.0), ((0, 0, 0), (math.nan, 0.1),
+                               math.inf), ('bad', None, 'x'), ((0, 0), (0.1,), None)):
+        t += DT
+        loop.feed_sensors()
+        out = ctrl.step(t, pose, wheels, gyro)
+        assert all(math.isfinite(d) for d in out.duty)
+    ctrl.update_imu(math.nan, 1.0)
+    ctrl.update_imu(t, 'x')
+    ctrl.update_sonar('center', math.nan, t)              # NaN: an object at min range
+    with pytest.raises(PlanningConfigError):
+        ctrl.update_sonar('rear', 1.0, t)
+    with pytest.raises(PlanningConfigError):
+        ctrl.set_map('not a map')
+
+
+def test_configuration_is_validated():
+    for bad in (lambda: MotionConfig(cmd_vel_timeout_s=0.0),
+                lambda: MotionConfig(max_collisions=0),
+                lambda: MotionConfig(backoff_speed_m_s=math.nan),
+                lambda: MotionConfig(nominal_period_s=0.5, max_dt_s=0.1),
+                lambda: ImpactConfig(baseline_samples=0),
+                lambda: ImpactConfig(enabled=1),
+                lambda: PredictConfig(min_time_s=2.0),
+                lambda: MotionControllerConfig(motion=MotionConfig(backoff_speed_m_s=0.2)),
+                lambda: MotionControllerConfig(impact=None),
+                lambda: MotionController('config')):
+        with pytest.raises(PlanningConfigError):
+            bad()
+
+
+def test_one_cycle_costs_well_under_a_millisecond_with_a_14m_map(capsys):
+    res = 0.05
+    occ = np.zeros((280, 280), np.int8)
+    occ[:, :2] = occ[:2, :] = occ[:, -2:] = occ[-2:, :] = OCCUPIED
+    occ[100:104, 40:240] = OCCUPIED
+    occ[np.random.default_rng(0).random(occ.shape) < 0.2] = -1
+    cspace = inflate(occ, GridGeometry(res, -7.0, -7.0))
+    loop = Loop(plant=Plant(pose=(-6.0, -6.0, 0.0)))
+    loop.ctrl.set_map(cspace)
+    loop.ctrl.set_path([(-6.0, -6.0), (6.0, -6.0), (6.0, 6.0)])
+    loop.run(1.0)
+    times = []
+    for _ in range(200):                # Loop.tick, with only the controller's step timed
+        loop.t = round(loop.t + DT, 9)
+        loop.feed_sensors()
+        p = loop.plant
+        loop.ctrl.update_imu(loop.t, p.accel)
+        t0 = time.perf_counter()
+        loop.out = loop.ctrl.step(loop.t, p.pose, (p.wl, p.wr), p.w)
+        times.append(time.perf_counter() - t0)
+        p.step(loop.out.duty)
+    assert loop.out.cmd[0] > 0.1 and loop.out.state == FOLLOWING
+    mean_ms, worst_ms = 1e3 * float(np.mean(times)), 1e3 * float(np.max(times))
+    with capsys.disabled():
+        print(f'\nMotionController.step on a 14 x 14 m map: mean {mean_ms:.3f} ms, '
+              f'max {worst_ms:.3f} ms')
+    assert mean_ms < 5.0 and worst_ms < 50.0

@@ -1,0 +1,488 @@
+"""GoalPlanner (the astar_planner node's core, seed 3.2.4): paths on padded, marked and
+inflated maps, start and goal snapping, the replan triggers, the rate limit and the
+retry bounds, goal states and the status lines of the motion contract."""
+import math
+import re
+import time
+
+import numpy as np
+import pytest
+from robovac_planning.config_space import (
+    OCCUPIED,
+    UNKNOWN,
+    CSpaceConfig,
+    GridGeometry,
+    PlanningConfigError,
+)
+from robovac_planning.path_smoothing import segment_cells
+from robovac_planning.planner import (
+    EMPTY_PATH,
+    PLANNED,
+    SUCCEEDED,
+    UNREACHABLE,
+    WAITING,
+    GoalPlanner,
+    PlannerConfig,
+    parse_status,
+)
+
+RES = 0.05
+GEO = GridGeometry(RES, 0.0, 0.0)        # a 4 x 3 m room: x 0..4, y 0..3
+STATUS = {
+    'PLANNED': r'PLANNED goal=-?\d+\.\d{3},-?\d+\.\d{3} length=\d+\.\d+ cost=\d+\.\d+ replans=\d+',
+    'UNREACHABLE': r'UNREACHABLE goal=\S+ reason=[a-z_]+',
+    'WAITING': r'WAITING goal=-?\d+\.\d{3},-?\d+\.\d{3}',
+    'SUCCEEDED': r'SUCCEEDED goal=-?\d+\.\d{3},-?\d+\.\d{3}',
+}
+
+
+def room(w=80, h=60):
+    """Free floor with a 10 cm wall round it."""
+    occ = np.zeros((h, w), dtype=np.int8)
+    occ[:2, :] = occ[-2:, :] = occ[:, :2] = occ[:, -2:] = OCCUPIED
+    return occ
+
+
+def cell(x, y):
+    return GEO.world_to_cell(x, y)
+
+
+def ready(occ=None, pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5), config=None, now=0.0):
+    """A planner with map, pose and goal, stepped once."""
+    p = GoalPlanner(config or PlannerConfig())
+    p.update_map(room() if occ is None else occ, GEO, now)
+    p.update_pose(*pose, now)
+    p.set_goal(*goal, now)
+    return p, p.step(now)
+
+
+def check_status(line):
+    state = line.split()[0]
+    assert re.fullmatch(STATUS[state], line), line
+    return state
+
+
+def assert_path_clear(planner, poses, skip_first=False):
+    """Every cell the path's segments touch is passable (from the first passable one
+    on when the start was snapped)."""
+    cs = planner.planning_grid([poses[0, :2], poses[-1, :2]])
+    g = cs.geometry
+    cells = []
+    for a, b in zip(poses[:-1, :2], poses[1:, :2]):
+        cells += segment_cells(g.world_to_cell(*a), g.world_to_cell(*b))
+    ok = [bool(np.isfinite(cs.cost[c])) for c in cells]
+    if skip_first:
+        ok = ok[ok.index(True):]
+    assert all(ok)
+
+
+def test_plan_in_open_room_runs_from_the_robot_to_the_goal_point_itself():
+    p, u = ready(pose=(0.5, 0.52, 0.3), goal=(3.51, 2.43))
+    assert check_status(u.status) == 'PLANNED'
+    assert p.state == PLANNED
+    poses = u.path
+    assert poses[0, :2] == pytest.approx([0.5, 0.52])
+    assert poses[-1, :2] == pytest.approx([3.51, 2.43])       # the point, not a cell centre
+    steps = np.hypot(*np.diff(poses[:, :2], axis=0).T)
+    assert steps.max() <= 0.25 + 1e-9 and steps.min() > 0
+    heading = np.arctan2(*np.diff(poses[:, :2], axis=0).T[::-1])
+    assert poses[:-1, 2] == pytest.approx(heading)             # each pose faces the next
+    assert poses[-1, 2] == pytest.approx(poses[-2, 2])
+    # open floor: the smoothed path is the straight line
+    assert p.last_result.length_m == pytest.approx(math.dist((0.5, 0.52), (3.51, 2.43)))
+    assert_path_clear(p, poses)
+    assert f'length={p.last_result.length_m:.2f}' in u.status and 'replans=0' in u.status
+
+
+def test_path_goes_round_a_wall_through_the_doorway_and_keeps_clear():
+    occ = room()
+    occ[:, 39:41] = OCCUPIED
+    occ[10:20, 39:41] = 0                   # a 50 cm doorway at y 0.5..1.0
+    p, u = ready(occ, pose=(0.6, 2.4, 0.0), goal=(3.4, 2.4))
+    assert check_status(u.status) == 'PLANNED'
+    assert_path_clear(p, u.path)
+    assert u.path[:, 1].min() < 1.0         # through the door
+    assert p.last_result.length_m > 3.5
+
+
+def test_start_and_goal_beyond_the_map_are_inside_the_padded_grid():
+    occ = np.zeros((40, 40), dtype=np.int8)  # the mapper's small start grid, 2 x 2 m
+    p, u = ready(occ, pose=(-0.7, 1.0, 0.0), goal=(3.2, 2.6))
+    assert check_status(u.status) == 'PLANNED'
+    assert u.path[-1, :2] == pytest.approx([3.2, 2.6])
+    cs = p.planning_grid([(-0.7, 1.0), (3.2, 2.6)])
+    g = cs.geometry
+    for x, y in ((-0.7, 1.0), (3.2, 2.6)):
+        iy, ix = g.world_to_cell(x, y)
+        margin = p.config.pad_margin_m / RES
+        assert margin <= iy < cs.shape[0] - margin and margin <= ix < cs.shape[1] - margin
+    # the padding keeps the map's lattice and is unknown (dearer) floor
+    assert (g.origin_x / RES) == pytest.approx(round(g.origin_x / RES))
+    assert cs.cost[g.world_to_cell(3.2, 2.6)] == pytest.approx(CSpaceConfig().unknown_cost)
+
+
+def test_unknown_floor_is_passable_but_known_floor_is_preferred():
+    occ = room()
+    occ[16:44, 30:50] = UNKNOWN             # unexplored: x 1.5..2.5, y 0.8..2.2
+    p, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5))
+    assert check_status(u.status) == 'PLANNED'
+    # straight through costs 2 + 3 * 1 = 5, round the patch about 3.6: it goes round
+    dense = np.array([a + (b - a) * t for a, b in zip(u.path[:-1, :2], u.path[1:, :2])
+                      for t in np.linspace(0, 1, 11)])
+    inside = ((dense[:, 0] > 1.5 + RES) & (dense[:, 0] < 2.5 - RES)
+              & (dense[:, 1] > 0.8 + RES) & (dense[:, 1] < 2.2 - RES))
+    assert not inside.any()
+    assert 3.4 < p.last_result.length_m < 4.0
+    # a goal in the unknown is reachable
+    p, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(2.0, 1.5))
+    assert check_status(u.status) == 'PLANNED'
+    assert u.path[-1, :2] == pytest.approx([2.0, 1.5])
+
+
+def test_start_in_the_inflated_zone_snaps_within_bound_else_start_blocked():
+    # robot centre 10 cm from the wall's face: inside radius + margin (0.185 m)
+    p, u = ready(pose=(2.0, 0.2, 0.0), goal=(2.0, 1.5))
+    assert check_status(u.status) == 'PLANNED'
+    r = p.last_result
+    assert 0 < r.start_snap_m <= 0.3
+    assert u.path[0, :2] == pytest.approx([2.0, 0.2])           # begins at the robot
+    assert 'start in the inflated zone' in u.message and u.warning
+    assert_path_clear(p, u.path, skip_first=True)
+    # deep inside a 1 m block: nothing passable within 0.3 m
+    occ = room()
+    occ[10:50, 20:60] = OCCUPIED
+    p, u = ready(occ, pose=(2.0, 1.5, 0.0), goal=(0.4, 0.4))
+    assert u.status == 'UNREACHABLE goal=0.400,0.400 reason=start_blocked'
+    assert u.path is EMPTY_PATH and p.state == UNREACHABLE
+
+
+def test_goal_in_an_obstacle_snaps_within_goal_snap_else_goal_blocked():
+    occ = room()
+    occ[28:32, 58:62] = OCCUPIED            # a 20 cm box at (2.9..3.1, 1.4..1.6)
+    p, u = ready(occ, goal=(3.0, 1.5))
+    # the box grown by 0.185 m leaves nothing within 0.2 m of its centre
+    assert u.status == 'UNREACHABLE goal=3.000,1.500 reason=goal_blocked'
+    p, u = ready(occ, goal=(3.0, 1.5), config=PlannerConfig(goal_snap_m=0.4))
+    assert check_status(u.status) == 'PLANNED'
+    end = u.path[-1, :2]
+    assert 0 < p.last_result.goal_snap_m == pytest.approx(math.dist(end, (3.0, 1.5)))
+    assert p.last_result.goal_snap_m <= 0.4
+    assert 'goal cell impassable' in u.message
+    # the goal as received stays in the status line
+    assert u.status.startswith('PLANNED goal=3.000,1.500 ')
+
+
+def test_goal_snap_prefers_a_cell_the_robot_can_reach():
+    occ = room()
+    occ[:, 39:41] = OCCUPIED                # a closed wall at x 1.95..2.05
+    cfg = PlannerConfig(goal_snap_m=0.4)
+    # just right of the wall's centre: the nearest passable cell is on the far side
+    _, u = ready(occ, pose=(0.6, 1.5, 0.0), goal=(2.03, 1.5), config=cfg)
+    assert check_status(u.status) == 'PLANNED'
+    assert u.path[-1, 0] < 2.0              # snapped to the robot's side
+    # a passable goal in the other room is simply unreachable
+    _p, u = ready(occ, pose=(0.6, 1.5, 0.0), goal=(3.0, 1.5), config=cfg)
+    assert u.status == 'UNREACHABLE goal=3.000,1.500 reason=no_path'
+
+
+def test_enclosed_goal_is_no_path_quickly_on_a_big_map():
+    occ = room(280, 280)
+    occ[100:180, 100:102] = occ[100:180, 178:180] = OCCUPIED
+    occ[100:102, 100:180] = occ[178:180, 100:180] = OCCUPIED
+    t0 = time.perf_counter()
+    _p, u = ready(occ, pose=(1.0, 1.0, 0.0), goal=(7.0, 7.0))
+    assert u.status == 'UNREACHABLE goal=7.000,7.000 reason=no_path'
+    assert time.perf_counter() - t0 < 1.0
+
+
+def test_collision_marks_are_occupied_discs_the_path_keeps_clear_of():
+    p, u = ready(goal=(3.5, 1.5))
+    assert u.path[:, 1] == pytest.approx(1.5)               # straight along y = 1.5
+    p.add_obstacle_mark(2.0, 1.5, 0.1)
+    assert p.needs_replan(5.0) == 'collision_mark'
+    u = p.step(5.0)
+    assert check_status(u.status) == 'PLANNED' and 'replans=1' in u.status
+    cs = p.planning_grid([(0.5, 1.5), (3.5, 1.5)])
+    c = cs.geometry.world_to_cell(2.0, 1.5)
+    assert not np.isfinite(cs.cost[c])
+    # the disc of 0.08 m plus radius + margin: every waypoint segment stays out
+    dense = np.array([a + (b - a) * t for a, b in zip(u.path[:-1, :2], u.path[1:, :2])
+                      for t in np.linspace(0, 1, 11)])
+    clearance = np.hypot(dense[:, 0] - 2.0, dense[:, 1] - 1.5).min()
+    assert clearance >= 0.08 + 0.185 - RES
+    assert_path_clear(p, u.path)
+    assert p.collisions == 1 and p.marks == [(2.0, 1.5)]
+
+
+def test_mark_lifetime_and_cap():
+    p, _ = ready(config=PlannerConfig(mark_lifetime_s=10.0, max_marks=3))
+    p.add_obstacle_mark(1.0, 1.0, 0.0)
+    p.set_goal(3.0, 1.0, 20.0)              # outlives its goal, but is 20 s old: dropped
+    assert p.marks == []
+    p.add_obstacle_mark(1.0, 1.0, 21.0)
+    p.set_goal(3.0, 2.0, 25.0)              # 4 s old: kept for the next goal
+    assert p.marks == [(1.0, 1.0)]
+    p.step(25.0)
+    p.add_obstacle_mark(1.1, 1.0, 100.0)    # made under the current goal: kept however old
+    assert p.planning_grid([(0.5, 1.5)], now=500.0) is not None
+    assert p.marks == [(1.1, 1.0)]
+    for k in range(5):
+        p.add_obstacle_mark(1.0 + 0.1 * k, 2.0, 500.0)
+    assert len(p.marks) == 3 and p.marks[-1] == pytest.approx((1.4, 2.0))
+    q, _ = ready(config=PlannerConfig(mark_lifetime_s=0.0))
+    q.add_obstacle_mark(1.0, 1.0, 0.0)
+    q.set_goal(3.0, 1.0, 0.0)               # 0: a mark lives only as long as its goal
+    assert q.marks == []
+
+
+def test_new_map_closing_the_path_asks_for_a_replan_and_one_beside_it_does_not():
+    p, u = ready(goal=(3.5, 1.5))
+    occ = room()
+    occ[50:54, 10:14] = OCCUPIED            # far from the path
+    p.update_map(occ, GEO, 2.0)
+    assert p.needs_replan(2.0) is None
+    occ[28:32, 50:54] = OCCUPIED            # on the path at x 2.5..2.7
+    p.update_map(occ, GEO, 3.0)
+    assert p.needs_replan(3.0) == 'path_blocked'
+    u = p.step(3.0)
+    assert check_status(u.status) == 'PLANNED'
+    assert_path_clear(p, u.path)
+    # an obstacle on the part already driven does not count
+    p.update_pose(*u.path[-3, :2], 0.0, 4.0)
+    occ[28:32, 10:14] = OCCUPIED            # behind the robot at x 0.5..0.7
+    p.update_map(occ, GEO, 5.0)
+    assert p.needs_replan(5.0) is None
+
+
+def test_robot_escaping_the_inflated_zone_does_not_trigger_replans():
+    p, _u = ready(pose=(2.0, 0.2, 0.0), goal=(2.0, 1.5))
+    assert p.last_result.start_snap_m > 0
+    p.update_map(room(), GEO, 2.0)          # the same map again
+    assert p.needs_replan(2.0) is None
+
+
+def test_deviation_from_the_path_triggers_a_replan():
+    p, u = ready(goal=(3.5, 1.5))
+    p.update_pose(2.0, 1.8, 0.0, 1.5)       # 0.30 m off: within deviation_m
+    assert p.needs_replan(1.5) is None
+    p.update_pose(2.0, 1.9, 0.0, 1.6)       # 0.40 m off
+    assert p.needs_replan(1.6) == 'deviation'
+    u = p.step(1.6)
+    assert u.path[0, :2] == pytest.approx([2.0, 1.9])
+
+
+def test_replans_are_rate_limited_in_sim_time():
+    p, _u = ready(goal=(3.5, 1.5), now=10.0)
+    p.update_pose(2.0, 2.0, 0.0, 10.2)
+    assert p.needs_replan(10.5) is None     # the reason waits for the period's end
+    assert p.step(10.5) is None
+    assert p.needs_replan(11.0) == 'deviation'
+    assert check_status(p.step(11.0).status) == 'PLANNED' and p.replans == 1
+    p.update_pose(0.5, 1.0, 0.0, 11.1)
+    assert p.needs_replan(11.5) is None
+    assert p.needs_replan(5.0) == 'deviation'   # the clock went back: a restarted sim
+
+
+def test_retries_are_bounded_and_end_in_an_empty_plan():
+    p, _ = ready(goal=(3.5, 1.5), config=PlannerConfig(max_replans=2, min_replan_period_s=0.0))
+    updates = []
+    for k in range(1, 6):
+        p.update_pose(2.0, 1.0 if k % 2 else 2.0, 0.0, float(k))
+        updates.append(p.step(float(k)))
+    assert [check_status(u.status) for u in updates[:2]] == ['PLANNED', 'PLANNED']
+    assert updates[2].status == 'UNREACHABLE goal=3.500,1.500 reason=retries'
+    assert updates[2].path is EMPTY_PATH and updates[2].warning
+    assert updates[3:] == [None, None]      # never spins on an unreachable goal
+
+
+def test_collisions_are_bounded():
+    p, _ = ready(goal=(3.5, 1.5), config=PlannerConfig(max_collisions=2,
+                                                       min_replan_period_s=0.0))
+    p.add_obstacle_mark(3.0, 0.6, 1.0)
+    assert check_status(p.step(1.0).status) == 'PLANNED'
+    p.add_obstacle_mark(3.0, 2.4, 2.0)
+    u = p.step(2.0)
+    assert u.status == 'UNREACHABLE goal=3.500,1.500 reason=collisions'
+    assert u.path is EMPTY_PATH
+    p.add_obstacle_mark(3.0, 2.0, 3.0)      # a mark still, but no longer a collision
+    assert p.step(3.0) is None and p.collisions == 2 and len(p.marks) == 3
+
+
+def test_replan_failure_is_reported_once_and_stops():
+    p, _ = ready(goal=(3.5, 1.5), config=PlannerConfig(min_replan_period_s=0.0))
+    occ = room()
+    occ[:, 50:52] = OCCUPIED                # the map now shows a closed wall
+    p.update_map(occ, GEO, 1.0)
+    u = p.step(1.0)
+    assert u.status == 'UNREACHABLE goal=3.500,1.500 reason=no_path'
+    assert u.path is EMPTY_PATH and p.replans == 1
+    p.update_map(room(), GEO, 2.0)          # even if it opens again: wait for a new goal
+    p.update_pose(1.0, 2.5, 0.0, 2.0)
+    assert p.step(2.0) is None
+
+
+def test_controller_reports():
+    cfg = PlannerConfig(min_replan_period_s=1.0)
+    p, u = ready(goal=(3.5, 1.5), config=cfg)
+    p.on_controller_status('FOLLOWING goal=3.500,1.500', 0.1)
+    p.on_controller_status('BLOCKED goal=1.000,1.000', 0.2)          # another plan's
+    assert p.needs_replan(5.0) is None
+    p.on_controller_status('GOAL_REACHED goal=1.000,1.000', 0.3)
+    assert p.state == PLANNED
+    p.on_controller_status('BLOCKED goal=3.500,1.500', 2.0)
+    assert p.needs_replan(2.0) == 'controller_blocked'
+    assert check_status(p.step(2.0).status) == 'PLANNED'
+    # the same BLOCKED line once more, in flight before the new plan: stale
+    p.on_controller_status('BLOCKED goal=3.500,1.500', 2.1)
+    assert p.needs_replan(9.0) is None
+    p.on_controller_status('FOLLOWING goal=3.500,1.500', 2.2)
+    p.on_controller_status('COLLISION goal=3.500,1.500 count=1', 2.5)
+    assert p.needs_replan(3.0) == 'controller_collision'
+    p.step(3.0)
+    p.on_controller_status('FAILED goal=3.500,1.500 reason=stuck', 4.5)
+    assert p.needs_replan(4.5) == 'controller_failed'
+    p.step(4.5)
+    p.on_controller_status('GOAL_REACHED goal=3.500,1.500', 6.0)
+    assert p.state == SUCCEEDED
+    u = p.step(6.0)
+    assert u.status == 'SUCCEEDED goal=3.500,1.500' and u.path is None
+    # idle: nothing more, whatever comes in
+    p.update_pose(0.5, 0.5, 0.0, 7.0)
+    p.add_obstacle_mark(1.0, 1.0, 7.0)
+    p.on_controller_status('BLOCKED goal=3.500,1.500', 7.0)
+    assert p.step(8.0) is None and p.state == SUCCEEDED
+
+
+def test_goal_reached_matches_the_snapped_end_of_the_path():
+    occ = room()
+    occ[28:32, 58:62] = OCCUPIED
+    p, u = ready(occ, goal=(3.0, 1.5), config=PlannerConfig(goal_snap_m=0.4))
+    end = u.path[-1]
+    p.on_controller_status('GOAL_REACHED goal=3.000,1.500', 1.0)     # not the path's end
+    assert p.state == PLANNED
+    p.on_controller_status(f'GOAL_REACHED goal={end[0]:.3f},{end[1]:.3f}', 1.0)
+    assert p.state == SUCCEEDED
+    assert p.step(1.0).status == 'SUCCEEDED goal=3.000,1.500'
+
+
+def test_waiting_for_map_and_pose_then_planning():
+    p = GoalPlanner()
+    assert p.status_line() == 'IDLE' and p.step(0.0) is None
+    p.set_goal(3.5, 1.5, 0.0)
+    u = p.step(0.0)
+    assert u.status == 'WAITING goal=3.500,1.500' and u.path is EMPTY_PATH
+    assert p.step(0.1) is None
+    p.update_map(room(), GEO, 0.2)
+    assert p.step(0.2) is None and p.state == WAITING      # no pose yet
+    p.update_pose(0.5, 1.5, 0.0, 0.3)
+    u = p.step(0.3)
+    assert check_status(u.status) == 'PLANNED' and 'replans=0' in u.status
+
+
+def test_new_goal_replaces_the_old_at_once_and_resets_the_counters():
+    p, _ = ready(goal=(3.5, 1.5), config=PlannerConfig(min_replan_period_s=5.0))
+    p.add_obstacle_mark(3.0, 0.5, 0.1)
+    p.step(6.0)
+    assert p.replans == 1 and p.collisions == 1
+    p.set_goal(1.0, 2.5, 6.1)               # inside the rate limit: planned at once
+    u = p.step(6.1)
+    assert u.status.startswith('PLANNED goal=1.000,2.500 ') and 'replans=0' in u.status
+    assert u.path[-1, :2] == pytest.approx([1.0, 2.5])
+    assert p.collisions == 0
+
+
+@pytest.mark.parametrize('goal, frame', [((math.nan, 1.0), 'odom'), ((1.0, math.inf), ''),
+                                         ((1.0, 1.0), 'map')])
+def test_invalid_goal_is_rejected(goal, frame):
+    p, _ = ready(goal=(3.5, 1.5))
+    problem = p.set_goal(*goal, 1.0, frame)
+    assert problem
+    u = p.step(1.0)
+    assert u.status == f'UNREACHABLE goal={goal[0]:.3f},{goal[1]:.3f} reason=invalid_goal'
+    assert u.path is EMPTY_PATH and p.path is None
+    assert p.step(2.0) is None
+    assert p.set_goal(1.0, 1.0, 1.0, 'odom', extra=(0.0, 0.0, 0.0, math.nan))  # quaternion
+    assert p.set_goal(1.0, 1.0, 1.0, '') is None                         # '' means odom
+
+
+def test_bad_inputs_and_parameters_raise_clear_errors():
+    with pytest.raises(PlanningConfigError, match='deviation_m'):
+        PlannerConfig(deviation_m=-1.0)
+    with pytest.raises(PlanningConfigError, match='max_replans'):
+        PlannerConfig(max_replans=1.5)
+    with pytest.raises(PlanningConfigError, match='search_factor'):
+        PlannerConfig(search_factor=6)
+    with pytest.raises(PlanningConfigError, match='min_replan_period_s'):
+        PlannerConfig(min_replan_period_s=math.nan)
+    with pytest.raises(PlanningConfigError, match='max_grid_m'):
+        PlannerConfig(max_grid_m=1.0)
+    p = GoalPlanner()
+    with pytest.raises(PlanningConfigError, match='-1..100'):
+        p.update_map(np.full((4, 4), 101, dtype=np.int16), GEO, 0.0)
+    with pytest.raises(PlanningConfigError, match='2-D'):
+        p.update_map(np.zeros(4, dtype=np.int8), GEO, 0.0)
+    with pytest.raises(PlanningConfigError, match='a goal and a map'):
+        p.plan((0.0, 0.0))
+    assert not p.add_obstacle_mark(math.nan, 0.0, 0.0)
+    p.update_pose(math.nan, 0.0, 0.0, 0.0)
+    assert p.pose is None
+
+
+def test_goal_too_far_for_the_grid_is_goal_outside():
+    _p, u = ready(goal=(100.0, 1.5))
+    assert u.status == 'UNREACHABLE goal=100.000,1.500 reason=goal_outside'
+
+
+def test_big_map_is_cropped_round_start_and_goal():
+    occ = np.zeros((1000, 1000), dtype=np.int8)          # 50 m x 50 m, over max_grid_m
+    p, u = ready(occ, pose=(10.0, 10.0, 0.0), goal=(14.0, 12.0))
+    assert check_status(u.status) == 'PLANNED'
+    assert max(p.last_result.grid_shape) <= 40.0 / RES
+
+
+def test_parse_status():
+    assert parse_status('COLLISION goal=1.000,2.000 count=3') == \
+        ('COLLISION', {'goal': '1.000,2.000', 'count': '3'})
+    assert parse_status('  ') == ('', {})
+    assert parse_status('IDLE') == ('IDLE', {})
+
+
+def furnished_14m(rng):
+    """A 14 x 14 m flat at 5 cm: outer walls, partitions with doorways, furniture, an
+    unexplored corner."""
+    n = 280
+    occ = np.zeros((n, n), dtype=np.int8)
+    occ[:2, :] = occ[-2:, :] = occ[:, :2] = occ[:, -2:] = OCCUPIED
+    for x in (90, 190):
+        occ[:, x:x + 2] = OCCUPIED
+        gap = int(rng.integers(10, 250))
+        occ[gap:gap + 18, x:x + 2] = 0
+    occ[140:142, :90] = OCCUPIED
+    occ[140:142, 30:48] = 0
+    for _ in range(25):
+        fh, fw = rng.integers(8, 40, 2)
+        y, x = rng.integers(2, n - fh - 2), rng.integers(2, n - fw - 2)
+        occ[y:y + fh, x:x + fw] = OCCUPIED
+    corner = occ[200:260, 200:260]
+    corner[corner == 0] = UNKNOWN
+    return occ
+
+
+def test_plan_time_on_a_14_m_square_map():
+    """200 m^2 at 5 cm: the whole plan (padding, inflation, coarse-to-fine A*,
+    smoothing) must stay far below a second."""
+    geo = GridGeometry(RES, -7.0, -7.0)
+    times = []
+    for seed in (1, 2, 4):                  # furniture leaves start and goal connected
+        occ = furnished_14m(np.random.default_rng(seed))
+        occ[8:22, 8:22] = occ[258:272, 258:272] = 0       # keep start and goal clear
+        p = GoalPlanner()
+        p.update_map(occ, geo, 0.0)
+        p.update_pose(-6.3, -6.3, 0.0, 0.0)
+        p.set_goal(6.3, 6.3, 0.0)
+        u = p.step(0.0)
+        assert check_status(u.status) == 'PLANNED'
+        times.append(p.last_result.plan_time_ms)
+        assert_path_clear(p, u.path)
+    print(f'plan times on 14 x 14 m at 5 cm: {", ".join(f"{t:.0f}" for t in times)} ms')
+    assert max(times) < 1000.0
