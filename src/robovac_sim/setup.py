@@ -31,6 +31,7 @@ setup(
             'cliff_driver = robovac_sim.nodes.cliff_driver:main',
             'evaluator = robovac_sim.nodes.evaluator:main',
             'scripted_driver = robovac_sim.nodes.scripted_driver:main',
+            'goal_sequencer = robovac_sim.nodes.goal_sequencer:main',
             'robovac-evaluate = robovac_sim.evaluation:main'
         ],
     },

@@ -13,6 +13,7 @@ import pytest
 import yaml
 from robovac_bringup.bringup import (
     DRIVERS,
+    MOTION,
     NODES,
     BringupError,
     default_params_file,
@@ -92,9 +93,9 @@ def test_parse_args_bad_values_exit_2(argv, capsys):
 # --- select_nodes ---------------------------------------------------------------------
 
 
-def test_select_nodes_default_is_all_in_start_order():
+def test_select_nodes_default_is_all_but_the_motion_stack_in_start_order():
     nodes = select_nodes(parse_args([]))
-    assert nodes == list(NODES)
+    assert nodes == [n for n in NODES if n not in MOTION]
     assert nodes[0] == 'world'
 
 
@@ -106,12 +107,12 @@ def test_select_nodes_subset_keeps_start_order():
 def test_select_nodes_without():
     nodes = select_nodes(parse_args(['--without', 'sonar_driver,bag_recorder']))
     assert 'sonar_driver' not in nodes and 'bag_recorder' not in nodes
-    assert nodes == [n for n in NODES if n not in ('sonar_driver', 'bag_recorder')]
+    assert nodes == [n for n in NODES if n not in ('sonar_driver', 'bag_recorder', *MOTION)]
 
 
 def test_select_nodes_no_record_drops_bag_recorder():
     nodes = select_nodes(parse_args(['--no-record']))
-    assert nodes == [n for n in NODES if n != 'bag_recorder']
+    assert nodes == [n for n in NODES if n != 'bag_recorder' and n not in MOTION]
     nodes = select_nodes(parse_args(['--nodes', 'world,bag_recorder', '--no-record']))
     assert nodes == ['world']
 
@@ -379,3 +380,32 @@ def test_bringup_module_does_not_import_rclpy():
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == 'False'
 
+
+
+def test_default_graph_is_driven_by_the_scripted_driver_alone():
+    nodes = select_nodes(parse_args([]))
+    assert 'scripted_driver' in nodes
+    assert not {'astar_planner', 'pid_controller', 'goal_sequencer'} & set(nodes)
+
+
+def test_goals_swap_the_scripted_driver_for_planner_controller_and_sequencer(tmp_path):
+    args = parse_args(['--goals', '1.5,2.0; 3,1', '--goal-timeout', '60',
+                       '--out', str(tmp_path / 'o')])
+    nodes = select_nodes(args)
+    assert 'scripted_driver' not in nodes
+    assert {'astar_planner', 'pid_controller', 'goal_sequencer', 'ukf',
+            'occupancy_grid'} <= set(nodes)
+    params = run_params(args, nodes)
+    seq = params['goal_sequencer']['ros__parameters']
+    assert seq['goals'] == ['1.5 2.0', '3 1']
+    assert seq['goal_timeout_s'] == 60.0
+    assert seq['output_dir'] == str((tmp_path / 'o').resolve())
+    w = params['world']['ros__parameters']
+    assert w['wait_for_controller'] is True          # the controller answers every tick
+    assert {'astar_planner', 'pid_controller', 'goal_sequencer'} <= set(w['wait_for_nodes'])
+
+
+def test_two_nodes_driving_the_wheels_is_an_error():
+    args = parse_args(['--nodes', 'world,scripted_driver,pid_controller'])
+    with pytest.raises(BringupError, match='both drive /wheel_duty'):
+        select_nodes(args)

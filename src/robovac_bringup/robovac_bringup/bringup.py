@@ -31,10 +31,19 @@ NODES = {
     'evaluator': ('robovac_sim.nodes.evaluator', True),
     'ukf': ('robovac_localization.ukf_node', True),
     'occupancy_grid': ('robovac_mapping.occupancy_grid_node', True),
+    'astar_planner': ('robovac_planning.astar_planner_node', True),
+    'pid_controller': ('robovac_planning.pid_controller_node', True),
     'scripted_driver': ('robovac_sim.nodes.scripted_driver', True),
+    'goal_sequencer': ('robovac_sim.nodes.goal_sequencer', True),
     'bag_recorder': ('robovac_bringup.bag_recorder', True),
 }
 DRIVERS = ('sonar_driver', 'imu_driver', 'wheel_encoder_driver', 'cliff_driver')
+# What drives the wheels: the scripted test driver by default, or, with --goals, the
+# planner and the controller sent to goals by the goal sequencer (both test fixtures
+# stand in for the mission until it exists).
+SCRIPTED = ('scripted_driver',)
+MOTION = ('astar_planner', 'pid_controller', 'goal_sequencer')
+CONTROLLERS = ('scripted_driver', 'pid_controller')    # answer every tick on /wheel_duty
 FINAL_STATES = ('DONE', 'ERROR')
 
 
@@ -67,6 +76,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument('--timeout', type=float, default=None, help='end after this wall time (s)')
     ap.add_argument('--program', default=None,
                     help="scripted driver program, lines separated by ';'")
+    ap.add_argument('--goals', default=None,
+                    help="go-to-goal run: world-frame goals 'x,y;x,y;...' for the planner "
+                         'and controller instead of the scripted driver')
+    ap.add_argument('--goal-timeout', type=float, default=None,
+                    help='sim s allowed per goal (with --goals)')
     ap.add_argument('--battery', type=float, default=None, help='initial state of charge 0..1')
     ap.add_argument('--no-record', action='store_true', help='do not record a bag')
     ap.add_argument('--gui', action='store_true', help='open the pybullet GUI')
@@ -78,15 +92,23 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def select_nodes(args) -> list[str]:
-    names = list(NODES) if args.nodes is None else [n.strip() for n in args.nodes.split(',')
-                                                    if n.strip()]
+    if args.nodes is None:
+        left_out = SCRIPTED if args.goals is not None else MOTION
+        names = [n for n in NODES if n not in left_out]
+    else:
+        names = [n.strip() for n in args.nodes.split(',') if n.strip()]
     without = {n.strip() for n in args.without.split(',') if n.strip()}
     if args.no_record:
         without.add('bag_recorder')
     unknown = sorted((set(names) | without) - set(NODES))
     if unknown:
         raise BringupError(f'unknown node(s) {unknown}; known: {", ".join(NODES)}')
-    return [n for n in NODES if n in names and n not in without]
+    chosen = [n for n in NODES if n in names and n not in without]
+    drivers = [n for n in chosen if n in CONTROLLERS]
+    if len(drivers) > 1:
+        raise BringupError(f'{" and ".join(drivers)} would both drive /wheel_duty; '
+                           'choose one')
+    return chosen
 
 
 def load_params(path: Path) -> dict:
@@ -126,10 +148,7 @@ def run_params(args, nodes: list[str]) -> dict:
     stack = [n for n in nodes if n not in participants + ['world', 'bag_recorder']]
     w.update(world_file=world, clock_mode=args.clock, lockstep_participants=participants or [''],
              wait_for_nodes=stack or [''],
-             wait_for_controller='scripted_driver' in nodes or w.get('wait_for_controller', True),
-             gui=bool(args.gui))
-    if 'scripted_driver' not in nodes:
-        w['wait_for_controller'] = False
+             wait_for_controller=any(n in nodes for n in CONTROLLERS), gui=bool(args.gui))
     if args.battery is not None:
         w['initial_battery_soc'] = float(args.battery)
     if args.max_sim_time:
@@ -144,6 +163,12 @@ def run_params(args, nodes: list[str]) -> dict:
     if args.program is not None:
         node('scripted_driver')['program'] = [s.strip() for s in args.program.split(';')
                                               if s.strip()]
+    if args.goals is not None:
+        seq = node('goal_sequencer')
+        seq['goals'] = [g.strip().replace(',', ' ') for g in args.goals.split(';') if g.strip()]
+        seq['output_dir'] = str(args.out.resolve())
+        if args.goal_timeout is not None:
+            seq['goal_timeout_s'] = float(args.goal_timeout)
     node('bag_recorder')['output'] = str((args.out / 'bag').resolve())
     return {n: params[n] for n in nodes if n in params}
 
