@@ -47,3 +47,10 @@ bench-localization: venv
 .PHONY: bench-mapping
 bench-mapping: venv
 	$(PY) benchmarks/mapping.py $(ARGS)
+
+# Motion benchmark: go-to-goal runs of the whole stack (planner, controller, UKF, live
+# map; lockstep, process per node) over 35 start/goal pairs in five worlds, judged
+# against ground truth; ARGS=--quick for three goals in one world.
+.PHONY: bench-motion
+bench-motion: venv
+	$(PY) benchmarks/motion.py $(ARGS)

@@ -46,6 +46,8 @@ class Mission:
     commands: tuple             # scripted driver program lines
     path: tuple                 # planned centre path (start pose first), for the check
     max_sim_time_s: float
+    goals: tuple = ()           # go-to-goal run (world-frame points) instead of commands
+    goal_timeout_s: float = 0.0
 
     @property
     def name(self) -> str:
@@ -54,6 +56,13 @@ class Mission:
     @property
     def program(self) -> str:
         return '; '.join(self.commands)
+
+    def driver_args(self) -> list[str]:
+        """What drives the robot: the scripted program, or the stack sent to goals."""
+        if self.goals:
+            return ['--goals', ';'.join(f'{x:g},{y:g}' for x, y in self.goals),
+                    '--goal-timeout', f'{self.goal_timeout_s:g}']
+        return ['--program', self.program]
 
 
 def gotos(points) -> list[str]:
@@ -118,8 +127,7 @@ def run_dir(out: Path, mission: Mission) -> Path:
 def bringup_argv(mission: Mission, folder: Path, world_file) -> list[str]:
     return [sys.executable, '-m', 'robovac_bringup.bringup', '--world', str(world_file),
             '--seed', str(mission.seed), '--out', str(folder), '--clock', 'lockstep',
-            '--max-sim-time', f'{mission.max_sim_time_s:g}', '--program', mission.program,
-            '--quiet']
+            '--max-sim-time', f'{mission.max_sim_time_s:g}', *mission.driver_args(), '--quiet']
 
 
 def run_env(domain: int) -> dict:

@@ -13,9 +13,9 @@ sensor mounts under `mounts.`), converts messages and publishes:
   /controller/collision  the estimated contact point (odom) of each collision
   /diagnostics           state, last safety reasons, collisions, duty, step cost
 
-The contract's topics and QoS are in /work/motion_contract.md's terms: the tick and the
-sensors best effort (sensor data), /wheel_duty reliable as the world subscribes, /map
-reliable + transient local.
+QoS: the tick and the sensors best effort (sensor data), /wheel_duty reliable as the
+world subscribes, /map reliable + transient local (interfaces.md; the statuses are
+README's "Motion" section).
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""World file (version 1, /work/shared/world-format.md) -> frozen dataclasses.
+"""World file (version 1, ../shared/world-format.md) -> frozen dataclasses.
 
 The loader is strict on purpose: the simulator and the evaluator both trust a
 WorldSpec, so every fault is caught here once, with an error that names the

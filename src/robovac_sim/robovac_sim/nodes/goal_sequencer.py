@@ -8,7 +8,8 @@ out. Goals are given in the world frame; the robot's odom frame is its start pos
 they are sent moved into it. Being a simulator-side fixture it may read
 /sim/ground_truth: each goal's record (goals.jsonl in the run folder) holds the true
 pose at the start and the end, so the benchmark can judge "reached" against ground
-truth, not against the estimate. After the last goal it publishes DONE on
+truth, not against the estimate (the estimate's own distance to the goal is recorded
+next to it: the controller's part of the miss, the rest is localization's). After the last goal it publishes DONE on
 /robovac/state, which ends the run.
 """
 from __future__ import annotations
@@ -88,11 +89,13 @@ class GoalSequencer(Node):
         self.state_pub = self.create_publisher(String, '/robovac/state', LATCHED)
         self.create_subscription(Odometry, '/sim/ground_truth', self._on_truth, RELIABLE)
         self.create_subscription(Imu, '/imu/data', self._on_imu, qos_profile_sensor_data)
+        self.create_subscription(Odometry, '/odometry/filtered', self._on_estimate, 10)
         self.create_subscription(String, '/planner/status', self._on_planner, LATCHED)
         self.create_subscription(String, '/controller/status', self._on_controller, LATCHED)
         self.calibrated = False
         self.origin = None              # world pose of odom: the start pose
         self.truth = None               # (t, x, y, yaw)
+        self.estimate = None            # (x, y) of /odometry/filtered, odom frame
         self.index = -1                 # goal being driven to
         self.sent_t = None
         self.next_t = None              # when to send the next goal
@@ -108,6 +111,9 @@ class GoalSequencer(Node):
 
     def _on_imu(self, _msg) -> None:
         self.calibrated = True
+
+    def _on_estimate(self, msg: Odometry) -> None:
+        self.estimate = (msg.pose.pose.position.x, msg.pose.pose.position.y)
 
     def _matches(self, fields: dict) -> bool:
         """The status is about the goal in flight (same coordinates as sent)."""
@@ -181,7 +187,9 @@ class GoalSequencer(Node):
         gx, gy = rec['goal_world']
         rec.update(t_end=t, end_truth=[x, y, yaw], outcome=state,
                    reason=fields.get('reason', ''),
-                   distance_to_goal_m=math.hypot(x - gx, y - gy))
+                   distance_to_goal_m=math.hypot(x - gx, y - gy),
+                   estimate_distance_to_goal_m=None if self.estimate is None else
+                   math.dist(self.estimate, rec['goal_odom']))
         self.get_logger().info(f"goal {rec['index'] + 1}: {state} {rec['reason']} after "
                                f"{t - rec['t_start']:.1f} s, {rec['distance_to_goal_m']:.3f} m "
                                'from the goal (ground truth)')
