@@ -227,7 +227,7 @@ def test_map_change_and_collision_marks_replan_until_the_collision_bound(harness
 
 
 def test_waiting_invalid_and_blocked_goals(harness):
-    h = harness()
+    h = harness(max_probes=0)               # a walled-off goal: no_path at once
     h.send_goal(3.5, 1.5)                   # no map, no pose yet
     assert h.status_matching('WAITING') == 'WAITING goal=3.500,1.500'
     assert len(h.wait_plans(1).poses) == 0
@@ -249,6 +249,35 @@ def test_waiting_invalid_and_blocked_goals(harness):
     h.send_map(room(), frame='map')         # a foreign map is ignored and counted
     h.spin_until(lambda: h.diagnostics and h.diagnostics[-1]['bad_messages'] == '1', 5,
                  'the bad map counted')
+
+
+def test_probe_round_trip_across_a_wall_the_map_holds_closed(harness):
+    h = harness()
+    occ = room()
+    occ[:, 39:41] = OCCUPIED                # x 1.95..2.05, its 0.45 m gap mapped closed
+    h.send_map(occ)
+    h.send_pose(0.5, 1.5)
+    h.wait_inputs()
+    h.send_goal(3.5, 1.5)
+    status = h.status_matching('PLANNED', 'replans=0 probe=1')
+    assert status.startswith('PLANNED goal=3.500,1.500 length=')
+    pts = xy(h.wait_plans(1))
+    assert pts[0] == pytest.approx([0.5, 1.5]) and pts[-1] == pytest.approx([3.5, 1.5])
+    # the controller held the robot in front of the wall: a probe mark, the next probe
+    h.send_pose(1.75, 1.525)
+    h.send_controller('BLOCKED goal=3.500,1.500')
+    h.status_matching('PLANNED', 'replans=1 probe=1')
+    second = xy(h.wait_plans(2))
+    assert np.abs(second[:, 1] - 1.525).max() > 0.1       # crosses elsewhere
+    # the robot looked: the map opens the gap, the strict plan follows at once
+    occ[26:35, 39:41] = 0
+    h.send_map(occ)
+    h.status_matching('PLANNED', 'replans=2 probe=0')
+    h.wait_plans(3)
+    h.spin_until(lambda: h.diagnostics and h.diagnostics[-1]['probing'] == '0', 5,
+                 'diagnostics')
+    d = h.diagnostics[-1]
+    assert d['probes'] == '2' and d['probe_marks'] == '1'
 
 
 def test_plan_time_on_a_14_by_14_m_map(harness):

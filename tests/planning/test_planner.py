@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from robovac_planning.astar import Unreachable
 from robovac_planning.config_space import (
     OCCUPIED,
     UNKNOWN,
@@ -180,8 +181,9 @@ def test_goal_snap_prefers_a_cell_the_robot_can_reach():
     _, u = ready(occ, pose=(0.6, 1.5, 0.0), goal=(2.03, 1.5), config=cfg)
     assert check_status(u.status) == 'PLANNED'
     assert u.path[-1, 0] < 2.0              # snapped to the robot's side
-    # a passable goal in the other room is simply unreachable
-    _p, u = ready(occ, pose=(0.6, 1.5, 0.0), goal=(3.0, 1.5), config=cfg)
+    # a passable goal in the other room is simply unreachable (without probing)
+    _p, u = ready(occ, pose=(0.6, 1.5, 0.0), goal=(3.0, 1.5),
+                  config=PlannerConfig(goal_snap_m=0.4, max_probes=0))
     assert u.status == 'UNREACHABLE goal=3.000,1.500 reason=no_path'
 
 
@@ -190,7 +192,8 @@ def test_enclosed_goal_is_no_path_quickly_on_a_big_map():
     occ[100:180, 100:102] = occ[100:180, 178:180] = OCCUPIED
     occ[100:102, 100:180] = occ[178:180, 100:180] = OCCUPIED
     t0 = time.perf_counter()
-    _p, u = ready(occ, pose=(1.0, 1.0, 0.0), goal=(7.0, 7.0))
+    _p, u = ready(occ, pose=(1.0, 1.0, 0.0), goal=(7.0, 7.0),
+                  config=PlannerConfig(max_probes=0))
     assert u.status == 'UNREACHABLE goal=7.000,7.000 reason=no_path'
     assert time.perf_counter() - t0 < 1.0
 
@@ -309,7 +312,8 @@ def test_collisions_are_bounded():
 
 
 def test_replan_failure_is_reported_once_and_stops():
-    p, _ = ready(goal=(3.5, 1.5), config=PlannerConfig(min_replan_period_s=0.0))
+    p, _ = ready(goal=(3.5, 1.5), config=PlannerConfig(min_replan_period_s=0.0,
+                                                       max_probes=0))
     occ = room()
     occ[:, 50:52] = OCCUPIED                # the map now shows a closed wall
     p.update_map(occ, GEO, 1.0)
@@ -486,3 +490,284 @@ def test_plan_time_on_a_14_m_square_map():
         assert_path_clear(p, u.path)
     print(f'plan times on 14 x 14 m at 5 cm: {", ".join(f"{t:.0f}" for t in times)} ms')
     assert max(times) < 1000.0
+
+
+# ------------------------------------------------------------------------ probing
+# A passage the sonar map closed from afar (a 30 degree cone is wider than the gap
+# beyond ~0.8 m): strict no_path, then a probe path across the believed-occupied cells.
+
+GAP = slice(26, 35)                         # rows: y 1.30..1.75, a 0.45 m gap
+
+
+def walled(gap_open=False):
+    """The room split by a wall at x 1.95..2.05 whose 0.45 m gap at y 1.30..1.75 the map
+    holds occupied (or, gap_open, free)."""
+    occ = room()
+    occ[:, 39:41] = OCCUPIED
+    if gap_open:
+        occ[GAP, 39:41] = 0
+    return occ
+
+
+def pen():
+    """A closed 1 x 1 m pen (10 cm walls) at x 2.5..3.5, y 1.0..2.0 in the room."""
+    occ = room()
+    occ[20:22, 50:70] = occ[38:40, 50:70] = occ[20:40, 50:52] = occ[20:40, 68:70] = OCCUPIED
+    return occ
+
+
+def end_of(path):
+    return f'{path[-1, 0]:.3f},{path[-1, 1]:.3f}'
+
+
+def stop_before_obstacle(path, occ, rim_m=0.02):
+    """Where the controller's predictive check stops a robot driving along ``path``: the
+    last point (1 cm steps) before its rim comes within rim_m of an occupied cell's face."""
+    iy, ix = np.nonzero(occ >= CSpaceConfig().occupied_threshold)
+    cx, cy = (ix + 0.5) * RES, (iy + 0.5) * RES
+    limit = CSpaceConfig().robot_radius_m + rim_m
+    here = path[0, :2]
+    for a, b in zip(path[:-1, :2], path[1:, :2]):
+        for t in np.linspace(0.0, 1.0, max(2, int(np.hypot(*(b - a)) / 0.01) + 1)):
+            q = a + (b - a) * t
+            if np.hypot(cx - q[0], cy - q[1]).min() - RES / 2 < limit:
+                return here
+            here = q
+    return here
+
+
+def crossing(path, x0, x1):
+    """The path's points (densified to 1 cm) with x0 <= x <= x1."""
+    dense = np.array([a + (b - a) * t for a, b in zip(path[:-1, :2], path[1:, :2])
+                      for t in np.linspace(0, 1, 26)])
+    return dense[(dense[:, 0] >= x0) & (dense[:, 0] <= x1)]
+
+
+def test_probe_crosses_the_closed_gap_straight_when_the_goal_lies_beyond():
+    occ = walled()
+    p, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5))
+    strict, _ = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5),
+                      config=PlannerConfig(max_probes=0))
+    with pytest.raises(Unreachable, match='no_path'):        # the strict plan fails
+        strict.plan()
+    assert u.status.startswith('PLANNED goal=3.500,1.500 length=')
+    assert u.status.endswith(' replans=0 probe=1')
+    assert 'probe 1/6' in u.message
+    assert p.probing and p.probes == 1 and p.last_result.probe
+    assert u.path[0, :2] == pytest.approx([0.5, 1.5])
+    assert u.path[-1, :2] == pytest.approx([3.5, 1.5])
+    # it crosses the wall inside the gap's region, perpendicular: one y across the
+    # whole believed-occupied band (wall +- radius + margin)
+    r = CSpaceConfig().inflation_radius_m
+    across = crossing(u.path, 1.95 - r + 0.01, 2.05 + r - 0.01)
+    assert len(across) > 5
+    assert np.ptp(across[:, 1]) < 1e-9
+    assert 1.30 + r <= across[0, 1] <= 1.75 - r              # where the robot would fit
+    # the crossing is the probe's dear stretch: 3 m of floor plus at least the wall's two
+    # occupied cells at probe_cost (their inflation less, falling to the floor's cost)
+    assert 3.0 + 2 * 30 * RES < p.last_result.cost < 3.0 + 10 * 30 * RES
+    # the relaxed grid: the wall passable at probe_cost, the strict grid closed
+    grid = p.probe_grid([(0.5, 1.5), (3.5, 1.5)])
+    cs = p.planning_grid([(0.5, 1.5), (3.5, 1.5)])
+    wall = cs.geometry.world_to_cell(2.0, 2.5)
+    assert not np.isfinite(cs.cost[wall]) and grid[wall] == 30.0
+    assert p.diagnostics()['probes'] == 1 and p.diagnostics()['probing'] == 1
+
+
+def test_probe_prefers_a_partly_reopened_gap_to_solid_wall():
+    # the robot looked at the gap from the side: its middle four cells are no longer
+    # occupied (uncertain), only the jambs' inflation still closes it for the strict plan
+    occ = walled()
+    occ[28:33, 39:41] = 50                  # y 1.40..1.65 of the gap 1.30..1.75
+    _p, u = ready(occ, pose=(0.5, 0.9, 0.0), goal=(3.5, 0.9))
+    assert u.status.endswith('probe=1')
+    across = crossing(u.path, 1.95, 2.05)
+    assert (across[:, 1] > 1.35).all() and (across[:, 1] < 1.70).all()
+    # ... while a solid wall is crossed on the straight line
+    _, u = ready(walled(), pose=(0.5, 0.9, 0.0), goal=(3.5, 0.9))
+    assert crossing(u.path, 1.95, 2.05)[:, 1] == pytest.approx(0.925)
+
+
+def test_a_map_that_opens_the_gap_is_taken_at_once_as_a_strict_plan():
+    p, u = ready(walled(), pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5),
+                 config=PlannerConfig(min_replan_period_s=5.0))
+    assert u.status.endswith('probe=1')
+    stop = stop_before_obstacle(u.path, walled())
+    assert 1.6 < stop[0] < 1.8
+    p.update_pose(*stop, 0.0, 1.0)
+    # the robot looks, the map does not open yet: the probe path stays, nothing is sent
+    p.update_map(walled(), GEO, 1.5)
+    assert p.step(1.5) is None and p.probing and p.probes == 1
+    # the next map opens the gap: the strict plan, at once (no rate limit: the robot is
+    # standing at the wall), probe=0
+    p.update_map(walled(gap_open=True), GEO, 2.0)
+    u = p.step(2.0)
+    assert u.status.startswith('PLANNED goal=3.500,1.500 ')
+    assert u.status.endswith(' replans=1 probe=0')
+    assert 'probe_opened' in u.message and p.last_replan_reason == 'probe_opened'
+    assert not p.probing and not p.last_result.probe and p.probes == 1
+    assert u.path[0, :2] == pytest.approx(stop) and u.path[-1, :2] == pytest.approx([3.5, 1.5])
+    assert_path_clear(p, u.path)
+    through = crossing(u.path, 1.95, 2.05)
+    assert (through[:, 1] > 1.30).all() and (through[:, 1] < 1.75).all()
+    # a strict plan again: maps are path checks as usual, no more strict re-tries
+    p.update_map(walled(gap_open=True), GEO, 3.0)
+    assert p.step(3.0) is None
+    p.on_controller_status(f'GOAL_REACHED goal={end_of(u.path)}', 30.0)
+    assert p.step(30.0).status == 'SUCCEEDED goal=3.500,1.500'
+
+
+@pytest.mark.parametrize('report', ['BLOCKED goal={}', 'COLLISION goal={} count=1'])
+def test_blocked_on_probe_plans_max_probes_times_ends_unreachable(report):
+    occ = walled()
+    p, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5),
+                 config=PlannerConfig(min_replan_period_s=1.0, max_probes=4))
+    crossings, statuses = [], [u.status]
+    t = 0.0
+    while len(u.path):
+        crossings.append(crossing(u.path, 1.95, 2.05)[0, 1])
+        stop = stop_before_obstacle(u.path, occ)
+        t += 4.0                                # ~3 s held before BLOCKED
+        p.update_pose(*stop, 0.0, t - 0.5)
+        p.on_controller_status(report.format(end_of(u.path)), t)
+        u = p.step(t)
+        statuses.append(u.status)
+    assert p.probes == p.config.max_probes == 4
+    assert [s.endswith('probe=1') for s in statuses[:-1]] == [True] * 4
+    assert statuses[-1] == 'UNREACHABLE goal=3.500,1.500 reason=no_path'
+    assert u.path is EMPTY_PATH and u.warning and 'probes allowed per goal are used up' \
+        in u.message
+    assert p.path is None and not p.probing
+    # each probe marked where it looked and crossed elsewhere, clear of every stretch
+    # looked at before (mark disc + radius + margin = 0.335 m), so the probes step
+    # along the wall on both sides of the straight line
+    assert len(p.probe_marks) == 4
+    assert all(1.95 <= x <= 2.05 for x, _ in p.probe_marks)
+    for k, y in enumerate(crossings[1:], 1):
+        assert min(abs(y - my) for _, my in p.probe_marks[:k]) >= 0.335 - RES
+    assert min(crossings) < 1.5 < max(crossings)
+    assert max(abs(y - 1.5) for y in crossings) < 0.8
+    # never spins: nothing more, whatever comes
+    p.update_map(occ, GEO, t + 1.0)
+    p.on_controller_status(report.format('3.500,1.500'), t + 2.0)
+    assert p.step(t + 5.0) is None
+    # probe marks belong to their goal
+    p.set_goal(1.0, 1.0, t + 6.0)
+    assert p.probe_marks == [] and p.probes == 0
+
+
+def test_a_gap_reopened_beside_a_probe_mark_stays_open_to_the_next_probe():
+    occ = walled()
+    p, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5),
+                 config=PlannerConfig(min_replan_period_s=0.0))
+    assert crossing(u.path, 1.95, 2.05)[0, 1] == pytest.approx(1.525)
+    p.update_pose(*stop_before_obstacle(u.path, occ), 0.0, 1.0)
+    # looking from there reopened the wall just north of the crossing (y 1.55..1.85),
+    # not enough for the strict plan
+    occ[31:37, 39:41] = 50
+    p.update_map(occ, GEO, 2.0)
+    assert p.step(2.0) is None
+    p.on_controller_status(f'BLOCKED goal={end_of(u.path)}', 4.0)
+    u = p.step(4.0)
+    assert p.probe_marks == [pytest.approx((1.975, 1.525))]
+    # the mark confirms the cells still occupied near it (y <= 1.525), not the reopened
+    # ones: the next probe crosses the reopened stretch (a whole disc of 0.15 m grown by
+    # radius + margin would have closed it up to y 1.86)
+    assert u.status.endswith('replans=1 probe=1')
+    assert 1.55 < crossing(u.path, 1.95, 2.05)[0, 1] < 1.85
+
+
+def test_probe_replans_count_against_max_probes_not_max_replans():
+    occ = walled()
+    p, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5),
+                 config=PlannerConfig(min_replan_period_s=0.0, max_replans=2, max_probes=4))
+    t = 0.0
+    while len(u.path):
+        t += 4.0
+        p.update_pose(*stop_before_obstacle(u.path, occ), 0.0, t - 1.0)
+        p.on_controller_status(f'BLOCKED goal={end_of(u.path)}', t)
+        u = p.step(t)
+    assert p.replans == 4 and p.probes == 4
+    assert u.status == 'UNREACHABLE goal=3.500,1.500 reason=no_path'
+
+
+def test_goal_in_a_closed_pen_ends_unreachable_after_at_most_max_probes():
+    occ = pen()
+    cfg = PlannerConfig(max_probes=3, min_replan_period_s=0.0)
+    p, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.0, 1.5), config=cfg)
+    plans = 0
+    t = 0.0
+    while len(u.path) and plans < 10:
+        plans += 1
+        assert u.status.endswith('probe=1')
+        p.update_pose(*stop_before_obstacle(u.path, occ), 0.0, t + 1.0)
+        t += 4.0
+        p.on_controller_status(f'BLOCKED goal={end_of(u.path)}', t)
+        u = p.step(t)
+    assert plans == 3 == p.probes
+    assert u.status == 'UNREACHABLE goal=3.000,1.500 reason=no_path'
+    assert u.path is EMPTY_PATH
+    assert len(p.probe_marks) == 3
+
+
+def test_probe_path_is_blocked_only_by_cells_closed_off_its_crossing():
+    p, u = ready(walled(), goal=(3.5, 1.5), config=PlannerConfig(min_replan_period_s=0.0))
+    assert u.status.endswith('probe=1')
+    occ = walled()
+    occ[:, 41:43] = OCCUPIED                # the mapper thickens the wall it crosses
+    p.update_map(occ, GEO, 1.0)
+    assert p.needs_replan(1.0) is None and p.step(1.0) is None
+    occ[28:32, 20:24] = OCCUPIED            # a box on the floor before the wall
+    p.update_map(occ, GEO, 2.0)
+    assert p.needs_replan(2.0) == 'path_blocked'
+    u = p.step(2.0)
+    assert u.status.endswith('replans=1 probe=1') and p.probes == 2
+    dense = np.array([a + (b - a) * t for a, b in zip(u.path[:-1, :2], u.path[1:, :2])
+                      for t in np.linspace(0, 1, 26)])
+    assert np.hypot(dense[:, 0] - 1.1, dense[:, 1] - 1.5).min() > 0.1 + 0.185 - RES
+
+
+def test_goal_and_start_blocked_and_probing_off_do_not_probe():
+    occ = walled()
+    occ[28:32, 58:62] = OCCUPIED            # a 20 cm box beyond the wall at (3.0, 1.5)
+    p, u = ready(occ, goal=(3.0, 1.5))
+    assert u.status == 'UNREACHABLE goal=3.000,1.500 reason=goal_blocked'
+    assert p.probes == 0 and 'probe' not in u.message
+    occ = walled()
+    occ[10:50, 4:36] = OCCUPIED             # the robot inside a block
+    p, u = ready(occ, pose=(1.0, 1.5, 0.0), goal=(3.5, 1.5))
+    assert u.status == 'UNREACHABLE goal=3.500,1.500 reason=start_blocked'
+    assert p.probes == 0
+    p, u = ready(walled(), goal=(3.5, 1.5), config=PlannerConfig(max_probes=0))
+    assert u.status == 'UNREACHABLE goal=3.500,1.500 reason=no_path' and p.probes == 0
+
+
+def test_collision_marks_stay_impassable_for_probes():
+    # a contact point in front of the straight crossing: the probe crosses beside it
+    p, u = ready(walled(), goal=(3.5, 1.5), config=PlannerConfig(min_replan_period_s=0.0))
+    p.add_obstacle_mark(1.90, 1.525, 1.0)
+    u = p.step(1.0)
+    assert u.status.endswith('probe=1') and p.probes == 2
+    dense = np.array([a + (b - a) * t for a, b in zip(u.path[:-1, :2], u.path[1:, :2])
+                      for t in np.linspace(0, 1, 26)])
+    assert np.hypot(dense[:, 0] - 1.90, dense[:, 1] - 1.525).min() >= 0.08 + 0.185 - RES
+    # a closed ring of marks round the robot: not even a probe gets out
+    q = GoalPlanner()
+    q.update_map(walled(), GEO, 0.0)
+    q.update_pose(0.5, 1.5, 0.0, 0.0)
+    for a in np.linspace(0, 2 * math.pi, 24, endpoint=False):   # from an earlier goal
+        q.add_obstacle_mark(0.5 + 0.4 * math.cos(a), 1.5 + 0.4 * math.sin(a), 0.0)
+    q.set_goal(3.5, 1.5, 1.0)
+    u = q.step(1.0)
+    assert u.status == 'UNREACHABLE goal=3.500,1.500 reason=no_path'
+    assert 'no probe path' in u.message
+
+
+def test_probe_parameters_are_checked():
+    with pytest.raises(PlanningConfigError, match='max_probes'):
+        PlannerConfig(max_probes=-1)
+    with pytest.raises(PlanningConfigError, match='probe_cost must exceed'):
+        PlannerConfig(probe_cost=4.0)       # unknown 3 + soft 2 would be dearer
+    with pytest.raises(PlanningConfigError, match='probe_mark_radius_m'):
+        PlannerConfig(probe_mark_radius_m=math.inf)
+    PlannerConfig(probe_cost=4.0, cspace=CSpaceConfig(unknown_cost=math.inf))

@@ -1,7 +1,9 @@
 """astar_planner node: /goal_pose on the latest /map from /odometry/filtered -> /plan
 (nav_msgs/Path in odom) and /planner/status, replanning when the map, the pose or the
 controller say the plan no longer holds (seed section 3.2.4; the logic, the bounds and
-the choices are in planner.py, this module converts messages and keeps time).
+the choices are in planner.py, this module converts messages and keeps time). A goal
+the map walls off is probed first (a path across the believed-occupied cells, status
+``PLANNED ... probe=1``, see planner.py) before it is reported unreachable.
 
 Time: the rate limit and the collision marks' lifetime run on the node's clock (sim
 time under the bringup). Planning runs in the callback that asks for it: a 14 x 14 m
@@ -51,6 +53,10 @@ DESCRIPTIONS = {
     'min_replan_period_s': 'sim s between two replans at least',
     'max_replans': 'replans per goal, then UNREACHABLE reason=retries',
     'max_collisions': 'contacts per goal, then UNREACHABLE reason=collisions',
+    'max_probes': 'probe plans per goal after a strict no_path, then UNREACHABLE (0: off); '
+                  'replans ending in a probe plan do not count against max_replans',
+    'probe_cost': 'cost per cell length of believed-occupied cells in a probe plan',
+    'probe_mark_radius_m': 'occupied cells this near a probe mark are confirmed, not probed again',
     'robot_radius_m': 'robot radius',
     'margin_m': 'clearance added to the radius when inflating',
     'occupied_threshold': 'map value (percent) from which a cell is an obstacle',

@@ -49,6 +49,45 @@ goal ('retries' after that) and at most ``max_collisions`` contacts per goal
 ('collisions'). Any failure publishes an empty path and the planner stays
 UNREACHABLE until the next goal: it never spins on an unreachable goal.
 
+Probing (``max_probes``): the sonar map, built from afar, closes a passage narrower than
+the sonar's cone at that range (a 30 degree cone is wider than a 0.43 m gap beyond
+~0.8 m), and the mapper reopens it only once the robot looks at it from close range. So
+a strict ``no_path`` (goal passable but in another region; never goal_blocked,
+start_blocked, invalid_goal or goal_outside) does not end the goal at once:
+
+1. The planner plans a *probe* path on a relaxed cost grid in which the map's occupied
+   cells and their inflation are passable instead of inf, at ``probe_cost`` per cell
+   length on an occupied cell, falling linearly with the clearance to the dearest floor
+   cost at the inflation boundary (collision marks, their inflation and probe marks
+   stay impassable). So A* crosses the fewest believed-occupied cells, perpendicular to
+   a wall, where the crossing lies on the shortest way, and prefers a gap the mapper
+   has begun to reopen (only the jambs' inflation still closing it) to solid wall. The
+   smoothing keeps the crossing as A* found it (the floor stretches before and after
+   are shortened separately, so no shortcut turns the crossing oblique). It is
+   published as a normal /plan, status ``PLANNED ... probe=1``; the controller's
+   predictive check stops the robot in front of the believed-occupied cells, where its
+   sonars look through a real gap from close range.
+2. While probing, every new map is tried with the strict plan first; when it succeeds
+   that plan is published at once (``PLANNED ... probe=0``). A new map blocks a probe
+   path only where it closes cells away from the planned crossing ('path_blocked').
+3. When the controller reports BLOCKED or COLLISION for a probe plan, the robot has
+   stood in front of the cells long enough to look (the mapper had ~3 s of sonar at
+   close range, the side sonars some 0.15 m along the wall either way): a probe mark
+   goes on the first believed-occupied cell along the probe path ahead of the robot,
+   and the planner plans again (strict, then probe). A probe mark confirms the cells
+   within ``probe_mark_radius_m`` of it that the map still holds occupied: they are
+   grown by radius + margin like any obstacle and not relaxed, so the next probe keeps
+   the robot's centre that far from them while crossing (0.335 m along a solid wall
+   with the defaults: its body begins where the confirmed stretch ends), looks at a
+   new stretch of wall and is never stopped by the same cell again; cells the looking
+   reopened (a gap beside the mark) confirm nothing and stay open to the next probe.
+4. At most ``max_probes`` probe plans per goal, then ``UNREACHABLE reason=no_path`` and
+   an empty path. Replans that end in a probe plan count against max_probes, not
+   max_replans: probing is bounded on its own, and a goal that needed many replans
+   while the map grew still gets its probes. Probe marks belong to their goal. Once a goal has probed, its
+   PLANNED lines end with ``probe=0|1``; goals that never probe print the contract's
+   line unchanged (the goal sequencer matches only the first word and goal=).
+
 Collision marks outlive their goal: they are dropped ``mark_lifetime_s`` after they
 were made, but never while the goal they were made for is still active (0: kept for
 their goal's life only); at most ``max_marks``, the oldest go first.
@@ -76,7 +115,13 @@ from .config_space import (
     inflate,
     nearest_passable,
 )
-from .path_smoothing import densify, segment_cells, smooth_path
+from .path_smoothing import (
+    cells_to_points,
+    densify,
+    segment_cells,
+    shortcut,
+    smooth_path,
+)
 
 IDLE, WAITING, PLANNED, UNREACHABLE, SUCCEEDED = (
     'IDLE', 'WAITING', 'PLANNED', 'UNREACHABLE', 'SUCCEEDED')
@@ -84,9 +129,13 @@ ODOM_FRAMES = ('', 'odom')          # an empty frame means odom (RViz leaves it 
 # controller states that ask for a new plan, and the replan reason each gives
 CONTROLLER_TRIGGERS = {'BLOCKED': 'controller_blocked', 'COLLISION': 'controller_collision',
                        'FAILED': 'controller_failed'}
+# replan reasons after which a probe plan has been looked at: mark it and probe elsewhere
+PROBE_LOOKED = ('controller_blocked', 'controller_collision')
 GOAL_MATCH_M = 1.5e-3               # statuses print %.3f: equal within rounding
 EMPTY_PATH = np.zeros((0, 3))
 WINDOW_STEP = 16                    # cells: the planning grid's bounds move in these steps
+PROBE_CROSSING_TOL_M = 0.15         # a probe path's crossing may grow this much, see
+                                    # GoalPlanner._path_blocked
 
 
 @dataclass(frozen=True)
@@ -106,16 +155,22 @@ class PlannerConfig:
     min_replan_period_s: float = 1.0    # replans at least this far apart
     max_replans: int = 20               # per goal; then UNREACHABLE reason=retries
     max_collisions: int = 5             # per goal; then UNREACHABLE reason=collisions
+    max_probes: int = 6                 # probe plans per goal after a strict no_path (0: off)
+    probe_cost: float = 30.0            # per cell length on a believed-occupied cell in a
+                                        # probe plan (its inflation: less, see _probe_grid):
+                                        # crossing a 10 cm wall weighs ~9 m of floor
+    probe_mark_radius_m: float = 0.15   # looked-at wall: its occupied cells this near a
+                                        # probe mark are confirmed (no later probe crosses)
     cspace: CSpaceConfig = field(default_factory=CSpaceConfig)
 
     def __post_init__(self):
         for name in ('waypoint_spacing_m', 'pad_margin_m', 'max_grid_m', 'deviation_m'):
             _check(name, getattr(self, name), 'finite and > 0', lambda v: v > 0)
         for name in ('start_snap_m', 'goal_snap_m', 'mark_radius_m', 'mark_lifetime_s',
-                     'min_replan_period_s'):
+                     'min_replan_period_s', 'probe_mark_radius_m'):
             _check(name, getattr(self, name), 'finite and >= 0', lambda v: v >= 0)
         for name, low in (('search_factor', 1), ('max_marks', 0), ('max_replans', 0),
-                          ('max_collisions', 1)):
+                          ('max_collisions', 1), ('max_probes', 0)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
                 raise PlanningConfigError(f'{name} must be an integer >= {low}, got {v!r}')
@@ -126,9 +181,23 @@ class PlannerConfig:
         if not isinstance(self.cspace, CSpaceConfig):
             raise PlanningConfigError('cspace must be a CSpaceConfig, got '
                                       f'{type(self.cspace).__name__}')
+        _check('probe_cost', self.probe_cost, 'finite and > 0', lambda v: v > 0)
+        dearest = _dearest_floor(self.cspace)
+        if self.probe_cost <= dearest:
+            raise PlanningConfigError(
+                'probe_cost must exceed the dearest passable floor (cspace free or unknown '
+                f'cost + soft_cost = {dearest}): a believed-occupied cell is never cheaper, '
+                f'got {self.probe_cost}')
         if 2 * self.pad_margin_m >= self.max_grid_m:
             raise PlanningConfigError('max_grid_m must exceed twice pad_margin_m, got '
                                       f'{self.max_grid_m} <= 2 * {self.pad_margin_m}')
+
+
+def _dearest_floor(c: CSpaceConfig) -> float:
+    """The highest cost per cell length of a passable cell: unknown (or free) floor at
+    the inflation boundary, where the soft cost peaks."""
+    return max(c.free_cost, c.unknown_cost if math.isfinite(c.unknown_cost) else 0.0) \
+        + c.soft_cost
 
 
 def _check(name, value, rule, ok) -> None:
@@ -142,7 +211,8 @@ class PlanResult:
     """poses: (n, 3) x, y, yaw in odom; length_m along them; cost: the A* cost in metres
     of free floor (a metre of unknown floor costs unknown_cost); start_snap_m /
     goal_snap_m: how far start and goal were moved (0: not); plan_time_ms: wall time
-    of the whole plan (grid, inflation, search, smoothing)."""
+    of the whole plan (grid, inflation, search, smoothing); probe: planned on the
+    relaxed grid (cost then includes probe_cost per believed-occupied cell length)."""
 
     poses: np.ndarray
     length_m: float
@@ -152,6 +222,7 @@ class PlanResult:
     expanded: int
     plan_time_ms: float
     grid_shape: tuple
+    probe: bool = False     # a probe plan: crosses believed-occupied cells
 
 
 @dataclass(frozen=True)
@@ -249,6 +320,15 @@ class GoalPlanner:
         self._line_at_plan = ''                 # ... when the current path was made
         self._cache_key = None
         self._cache: tuple | None = None        # (cspace, labels)
+        self._cache_occ: np.ndarray | None = None   # ... and the padded, marked map
+        self.probes = 0                         # probe plans made for this goal
+        self._probe_replans = 0                 # ... of them replans (not in max_replans)
+        self.probing = False                    # the current path is a probe plan
+        self._probe_marks: list[tuple[float, float]] = []    # of this goal
+        self._probe_recheck = False             # a new map: try the strict plan again
+        self._probe_crossing: np.ndarray | None = None  # (k, 2) its believed-occupied cells
+        self._probe_cache_key = None
+        self._probe_cache: tuple | None = None  # (relaxed cost, labels)
 
     # ----------------------------------------------------------------- inputs
 
@@ -261,6 +341,11 @@ class GoalPlanner:
         self._goal_seq += 1
         self.goal = (float(x), float(y))
         self.replans = self.collisions = 0
+        self.probes = self._probe_replans = 0
+        self.probing = self._probe_recheck = False
+        if self._probe_marks:
+            self._probe_marks = []
+            self._probe_cache_key = self._probe_cache = None
         self.last_replan_reason = ''
         self.path = None
         self.last_result = None
@@ -283,7 +368,8 @@ class GoalPlanner:
     def update_map(self, occupancy, geometry: GridGeometry, now: float) -> None:
         """The latest /map as [iy, ix] values -1..100. Raises PlanningConfigError on a
         malformed grid (the old map stays). While following a plan, a map that closes a
-        cell along the rest of the path asks for a replan."""
+        cell along the rest of the path asks for a replan; while following a probe plan,
+        every map asks step to try the strict plan again."""
         occ = np.asarray(occupancy)
         if occ.ndim != 2 or occ.shape[0] < 1 or occ.shape[1] < 1:
             raise PlanningConfigError(f'map must be a non-empty 2-D grid, got shape {occ.shape}')
@@ -298,13 +384,18 @@ class GoalPlanner:
         self._geometry = geometry
         self.maps += 1
         self._cache_key = self._cache = None
+        self._probe_cache_key = self._probe_cache = None
+        if self.state == PLANNED and self.probing:
+            self._probe_recheck = True  # step tries the strict plan again
         if self.state == PLANNED and self.path is not None and self.pose is not None:
             try:
                 cspace, _ = self._cspace((self.pose[:2], self.goal), now)
             except Unreachable:         # the replan will say why
                 self._trigger('path_blocked')
                 return
-            if self._path_blocked(cspace):
+            # a probe path crosses believed-occupied cells on purpose: only cells closed
+            # elsewhere (on its floor stretches) block it
+            if self._path_blocked(cspace, self._probe_crossing if self.probing else None):
                 self._trigger('path_blocked')
 
     def update_pose(self, x: float, y: float, yaw: float, now: float) -> None:
@@ -369,7 +460,8 @@ class GoalPlanner:
 
     def step(self, now: float) -> Update | None:
         """Act on what came in: the first plan once map and pose are there, a due replan,
-        the retry and collision bounds, status changes. Returns what to publish."""
+        the retry and collision bounds, the strict plan tried again on a new map while
+        probing, status changes. Returns what to publish."""
         cfg = self.config
         if self.state == WAITING and self._occupancy is not None and self.pose is not None:
             return self._attempt(now, '')
@@ -379,22 +471,29 @@ class GoalPlanner:
                                      f'to goal {self._goal_text()}')
             reason = self.needs_replan(now)
             if reason is not None:
-                if self.replans >= cfg.max_replans:
+                if self.replans - self._probe_replans >= cfg.max_replans:
                     return self._give_up('retries', f'{reason}, but the {cfg.max_replans} '
                                          f'replans allowed per goal are used up')
                 self.replans += 1
                 return self._attempt(now, reason)
+            if self.probing and self._probe_recheck:
+                self._probe_recheck = False
+                update = self._strict_while_probing(now)
+                if update is not None:
+                    return update
         if self._announce:
             self._announce = False
             stop = self.state in (WAITING, UNREACHABLE)
             return Update(self.status_line(), EMPTY_PATH if stop else None)
         return None
 
-    def plan(self, start=None, now: float = 0.0) -> PlanResult:
+    def plan(self, start=None, now: float = 0.0, allow_probe: bool = False) -> PlanResult:
         """Plan from ``start`` (x, y), default the latest pose, to the goal on the latest
         map; the result becomes the current path. Raises astar.Unreachable (reason
         start_blocked, goal_blocked, no_path or goal_outside), PlanningConfigError when
-        there is no goal, map or start."""
+        there is no goal, map or start. With ``allow_probe`` a strict no_path is
+        followed by a probe plan on the relaxed grid (``result.probe``); no_path then
+        means that even the relaxed grid does not connect start and goal."""
         t0 = time.perf_counter()
         cfg = self.config
         if self.goal is None or self._occupancy is None:
@@ -427,11 +526,26 @@ class GoalPlanner:
                 raise Unreachable('goal_blocked', f'no passable cell within '
                                   f'{cfg.goal_snap_m} m of the goal {_xy(goal)}')
             goal_snap = math.dist(goal, geo.cell_to_world(*g_cell))
+        probe = False
         if labels[s_cell] != labels[g_cell]:
-            raise Unreachable('no_path', f'goal {_xy(goal)} lies in a region the start '
-                              f'{_xy(start)} does not connect to')
+            message = (f'goal {_xy(goal)} lies in a region the start {_xy(start)} does not '
+                       'connect to')
+            if not allow_probe:
+                raise Unreachable('no_path', message)
+            relaxed, relaxed_labels = self._probe_grid((start, goal), now)
+            if not (np.isfinite(relaxed[s_cell]) and np.isfinite(relaxed[g_cell])
+                    and relaxed_labels[s_cell] == relaxed_labels[g_cell]):
+                raise Unreachable('no_path', f'{message}, and no probe path crosses the '
+                                  'believed-occupied cells (collision and probe marks close '
+                                  'the way)')
+            cost, probe = relaxed, True
         result = astar_plan(cost, s_cell, g_cell, cfg.search_factor)
-        corners = smooth_path(result.path, cost, geo, spacing_m=None)
+        if probe:
+            corners = self._smooth_probe(result.path, cost, cspace)
+            crossing = [geo.cell_to_world(*c) for c in result.path
+                        if not math.isfinite(cspace.cost[c])]
+        else:
+            corners = smooth_path(result.path, cost, geo, spacing_m=None)
         points = [tuple(p) for p in corners]
         if start_snap:
             points.insert(0, start)
@@ -448,10 +562,11 @@ class GoalPlanner:
         length = float(np.hypot(*np.diff(dense, axis=0).T).sum()) if len(dense) > 1 else 0.0
         ms = (time.perf_counter() - t0) * 1e3
         res = PlanResult(poses, length, float(result.cost) * geo.resolution, start_snap,
-                         goal_snap, result.expanded, ms, cost.shape)
+                         goal_snap, result.expanded, ms, cost.shape, probe)
         self.path = poses
         self.last_result = res
         self.last_plan_ms = ms
+        self._probe_crossing = np.array(crossing).reshape(-1, 2) if probe else None
         return res
 
     # ------------------------------------------------------------------ views
@@ -463,8 +578,10 @@ class GoalPlanner:
         g = self._goal_text()
         if self.state == PLANNED and self.last_result is not None:
             r = self.last_result
-            return (f'PLANNED goal={g} length={r.length_m:.2f} cost={r.cost:.2f} '
+            line = (f'PLANNED goal={g} length={r.length_m:.2f} cost={r.cost:.2f} '
                     f'replans={self.replans}')
+            # only once this goal has probed: the contract's line is unchanged otherwise
+            return f'{line} probe={int(self.probing)}' if self.probes else line
         if self.state == UNREACHABLE:
             return f'UNREACHABLE goal={g} reason={self.reason}'
         return f'{self.state} goal={g}'
@@ -480,6 +597,9 @@ class GoalPlanner:
             'last_replan_reason': self.last_replan_reason,
             'collisions': self.collisions,
             'collision_marks': len(self._marks),
+            'probes': self.probes,
+            'probing': int(self.probing),
+            'probe_marks': len(self._probe_marks),
             'path_poses': 0 if self.path is None else len(self.path),
             'path_length_m': '' if r is None else f'{r.length_m:.2f}',
             'start_snap_m': '' if r is None else f'{r.start_snap_m:.3f}',
@@ -491,6 +611,15 @@ class GoalPlanner:
     @property
     def marks(self) -> list[tuple[float, float]]:
         return [(m.x, m.y) for m in self._marks]
+
+    @property
+    def probe_marks(self) -> list[tuple[float, float]]:
+        return list(self._probe_marks)
+
+    def probe_grid(self, points, now: float = 0.0) -> np.ndarray:
+        """The relaxed cost grid a probe plan between ``points`` would search (on the
+        geometry of ``planning_grid``): for tests and tools."""
+        return self._probe_grid(points, now)[0]
 
     def planning_grid(self, points, now: float = 0.0) -> ConfigurationSpace:
         """The configuration space a plan between ``points`` would search (padded map,
@@ -521,14 +650,28 @@ class GoalPlanner:
         if reason:
             self.last_replan_reason = reason
         what = f'replan ({reason})' if reason else 'plan'
+        notes = []
+        if self.probing and reason in PROBE_LOOKED and self.path is not None:
+            notes.append(self._mark_probe(now))
+        allow_probe = self.probes < self.config.max_probes
         try:
-            r = self.plan(now=now)
+            r = self.plan(now=now, allow_probe=allow_probe)
         except Unreachable as err:
             self.state, self.reason = UNREACHABLE, err.reason
             self.path = None
-            return Update(self.status_line(), EMPTY_PATH, f'{what} failed: {err}', True)
+            self.probing = False
+            if err.reason == 'no_path' and self.probes and not allow_probe:
+                notes.append(f'the {self.config.max_probes} probes allowed per goal are '
+                             'used up')
+            return Update(self.status_line(), EMPTY_PATH, f'{what} failed: {err}'
+                          + ''.join(f'; {n}' for n in notes), True)
         self.state, self.reason = PLANNED, ''
-        notes = []
+        self.probing = r.probe
+        if r.probe:
+            self.probes += 1
+            self._probe_replans += bool(reason)     # bounded by max_probes instead
+            notes.append(f'strict plan: no_path; probe {self.probes}/'
+                         f'{self.config.max_probes} across believed-occupied cells')
         if r.start_snap_m:
             notes.append(f'start in the inflated zone: searching from a passable cell '
                          f'{r.start_snap_m:.2f} m away')
@@ -538,6 +681,139 @@ class GoalPlanner:
         message = (f'{what}: {len(r.poses)} poses, {r.length_m:.2f} m, '
                    f'{r.plan_time_ms:.0f} ms' + ''.join(f'; {n}' for n in notes))
         return Update(self.status_line(), r.poses, message, bool(notes))
+
+    def _strict_while_probing(self, now: float) -> Update | None:
+        """A new map while probing: the strict plan, published if it works now (the
+        robot looked and the map opened); else None and the probe path stays."""
+        try:
+            r = self.plan(now=now)
+        except Unreachable:
+            return None                 # plan() leaves the probe path as it was
+        self.probing = False
+        self.replans += 1
+        self.last_replan_reason = 'probe_opened'
+        self._last_plan_t = now
+        self._pending = None            # whatever the probe path was waiting for
+        self._announce = False
+        self._line_at_plan = self._controller_line
+        return Update(self.status_line(), r.poses,
+                      f'replan (probe_opened): the map opened the way, strict plan of '
+                      f'{len(r.poses)} poses, {r.length_m:.2f} m, {r.plan_time_ms:.0f} ms')
+
+    def _mark_probe(self, now: float) -> str:
+        """The controller held the robot in front of the probe path's believed-occupied
+        cells: mark the first of them ahead of the robot (a probe mark) so that the next
+        probe crosses elsewhere. Returns a note for the log."""
+        point = self._probe_target(now)
+        if point is None:
+            return 'probe looked at, but no believed-occupied cell lies ahead: no probe mark'
+        self._probe_marks.append(point)
+        self._probe_cache_key = self._probe_cache = None
+        d = math.dist(point, self.pose[:2]) if self.pose is not None else math.nan
+        return (f'probe mark {len(self._probe_marks)} at {_xy(point)}, {d:.2f} m ahead of '
+                'the robot (still believed occupied after looking)')
+
+    def _probe_target(self, now: float) -> tuple[float, float] | None:
+        """The first cell along the rest of the probe path (from the robot on) that the
+        map holds occupied; failing that (the cells on the line reopened, but a jamb
+        beside it still stops the robot) the occupied cell nearest to the first path cell
+        the map's inflation closes. None when the path ahead crosses neither."""
+        if self.path is None or self.pose is None or self._occupancy is None:
+            return None
+        robot = self.pose[:2]
+        cspace, _ = self._cspace((robot, self.goal), now)
+        occ = self._cache_occ
+        geo = cspace.geometry
+        h, w = cspace.shape
+        occupied = occ >= self.config.cspace.occupied_threshold
+        cells = [(cy, cx) for cy, cx in self._cells_ahead(geo, robot)
+                 if 0 <= cy < h and 0 <= cx < w]
+        for x, y in self._probe_marks:         # looked at already
+            region = _disc(occupied.shape, geo, x, y, self.config.probe_mark_radius_m)
+            if region is not None:
+                sl, disc = region
+                occupied[sl][disc] = False
+        for c in cells:
+            if occupied[c]:
+                return geo.cell_to_world(*c)
+        radius = self.config.cspace.inflation_radius_m
+        for c in cells:
+            if cspace.best_clearance_m[c] >= radius - 1e-9:
+                continue
+            n = math.ceil(radius / geo.resolution) + 1
+            y0, y1 = max(c[0] - n, 0), min(c[0] + n + 1, h)
+            x0, x1 = max(c[1] - n, 0), min(c[1] + n + 1, w)
+            yy, xx = np.nonzero(occupied[y0:y1, x0:x1])
+            if len(yy):
+                k = int(np.argmin(np.hypot(yy + y0 - c[0], xx + x0 - c[1])))
+                return geo.cell_to_world(int(yy[k] + y0), int(xx[k] + x0))
+        return None
+
+    def _probe_grid(self, points, now: float) -> tuple[np.ndarray, np.ndarray]:
+        """The relaxed cost grid of a probe plan on the planning grid of ``points``, and
+        its 4-connected labels: the strict cost grid in which the cells that only the
+        map's occupied cells and their inflation close are passable, at probe_cost per
+        cell length on an occupied cell falling linearly with the clearance (the best of
+        the cell's quarter points, as inflate decides passability) to the dearest
+        passable floor at the inflation boundary.
+        Not relaxed: the zones of collision marks and of probe marks (the cells within
+        probe_mark_radius_m of a mark that the map still holds occupied, grown by radius
+        + margin like any obstacle, so that no later probe is stopped by a cell already
+        looked at, while a gap that reopened beside a mark stays open to probes) and,
+        with unknown_cost inf, unknown cells. Passable floor stays as it is. Cached like
+        the strict grid."""
+        cspace, _ = self._cspace(points, now)
+        key = (self._cache_key, len(self._probe_marks))
+        if key == self._probe_cache_key and self._probe_cache is not None:
+            return self._probe_cache
+        cfg = self.config
+        c = cfg.cspace
+        geo = cspace.geometry
+        occ = self._cache_occ
+        cost = cspace.cost.copy()
+        zone = ~np.isfinite(cost) & (cspace.best_clearance_m < c.inflation_radius_m - 1e-9)
+        if not math.isfinite(c.unknown_cost):
+            zone &= ~((occ < 0) | ((occ > c.free_threshold) & (occ < c.occupied_threshold)))
+        hard = np.zeros(occ.shape, dtype=np.int8)
+        self._draw_marks(hard, geo)
+        occupied = occ >= c.occupied_threshold
+        for x, y in self._probe_marks:
+            region = _disc(hard.shape, geo, x, y, cfg.probe_mark_radius_m)
+            if region is not None:
+                sl, disc = region
+                hard[sl][disc & occupied[sl]] = OCCUPIED   # confirmed while still occupied
+        if hard.any():
+            zone &= inflate(hard, geo, c).passable
+        # probe_cost on the believed-occupied cells, falling linearly with the clearance
+        # to the dearest floor at the inflation boundary: a wall costs the same along
+        # its length (crossed perpendicular), a gap the mapper has partly reopened (its
+        # middle no longer occupied, only the jambs' inflation closing it) is cheaper
+        edge = _dearest_floor(c)
+        depth = np.clip(1.0 - cspace.best_clearance_m[zone] / c.inflation_radius_m, 0.0, 1.0)
+        cost[zone] = edge + (cfg.probe_cost - edge) * depth
+        labels, _ = ndimage.label(np.isfinite(cost))
+        self._probe_cache_key, self._probe_cache = key, (cost, labels)
+        return self._probe_cache
+
+    def _smooth_probe(self, path, cost: np.ndarray, cspace: ConfigurationSpace) -> np.ndarray:
+        """smooth_path for a probe path, stretch by stretch: the runs on passable floor
+        and the runs across believed-occupied cells (impassable in the strict grid) are
+        shortened separately, so the crossing stays where and as A* made it (a shortcut
+        from the floor before the wall to the floor beyond would be allowed to cross the
+        wall obliquely, elsewhere). Corner points (n, 2)."""
+        strict = cspace.cost
+        cells = [(int(c[0]), int(c[1])) for c in path]
+        runs = []
+        for c in cells:
+            crossing = not math.isfinite(strict[c])
+            if runs and runs[-1][0] == crossing:
+                runs[-1][1].append(c)
+            else:
+                runs.append((crossing, [c]))
+        corners = []
+        for _, run in runs:
+            corners.extend(shortcut(run, cost))
+        return cells_to_points(corners, cspace.geometry)
 
     def _prune_marks(self, now: float) -> None:
         cfg = self.config
@@ -603,26 +879,15 @@ class GoalPlanner:
         self._draw_marks(occ, geometry)
         cspace = inflate(occ, geometry, self.config.cspace)
         labels, _ = ndimage.label(cspace.passable)      # 4-connected by default
-        self._cache_key, self._cache = key, (cspace, labels)
+        self._cache_key, self._cache, self._cache_occ = key, (cspace, labels), occ
         return self._cache
 
     def _draw_marks(self, occ: np.ndarray, geo: GridGeometry) -> None:
-        r = self.config.mark_radius_m
-        res = geo.resolution
-        h, w = occ.shape
-        n = math.ceil(r / res) + 1
         for m in self._marks:
-            cy, cx = geo.world_to_cell(m.x, m.y)
-            y0, y1, x0, x1 = max(cy - n, 0), min(cy + n + 1, h), max(cx - n, 0), min(cx + n + 1, w)
-            if y1 <= y0 or x1 <= x0:
-                continue                # outside the planning grid
-            yy, xx = np.mgrid[y0:y1, x0:x1]
-            wx = geo.origin_x + (xx + 0.5) * res
-            wy = geo.origin_y + (yy + 0.5) * res
-            disc = np.hypot(wx - m.x, wy - m.y) <= r
-            if y0 <= cy < y1 and x0 <= cx < x1:
-                disc[cy - y0, cx - x0] = True       # the contact cell itself, always
-            occ[y0:y1, x0:x1][disc] = OCCUPIED
+            region = _disc(occ.shape, geo, m.x, m.y, self.config.mark_radius_m)
+            if region is not None:
+                sl, disc = region
+                occ[sl][disc] = OCCUPIED
 
     def _snap_goal(self, cspace, labels, goal, cell, component):
         """Nearest passable cell to the goal point within goal_snap_m, preferring the
@@ -647,22 +912,30 @@ class GoalPlanner:
         iy, ix = np.unravel_index(k, d.shape)
         return int(iy + y0), int(ix + x0)
 
-    def _path_blocked(self, cspace: ConfigurationSpace) -> bool:
-        """Does the rest of the path, from the robot on, cross an impassable cell? The
-        leading impassable cells within start_snap_m of the robot are excused when the
-        robot itself stands in one (it is backing out of the inflated zone)."""
-        geo = cspace.geometry
-        cost = cspace.cost
-        h, w = cost.shape
+    def _cells_ahead(self, geo: GridGeometry, robot) -> list[tuple[int, int]]:
+        """The cells the rest of the path crosses, from the robot's position on."""
         pts = self.path[:, :2]
-        robot = self.pose[:2]
         _, i = _distance_to_polyline(pts, robot)
-        rest = [robot] + [tuple(p) for p in pts[i + 1:]]
+        rest = [tuple(robot)] + [tuple(p) for p in pts[i + 1:]]
         if len(rest) == 1:
             rest.append(tuple(pts[-1]))
         cells = [geo.world_to_cell(*rest[0])]
         for a, b in itertools.pairwise(rest):
             cells.extend(segment_cells(geo.world_to_cell(*a), geo.world_to_cell(*b))[1:])
+        return cells
+
+    def _path_blocked(self, cspace: ConfigurationSpace, crossing=None) -> bool:
+        """Does the rest of the path, from the robot on, cross an impassable cell? The
+        leading impassable cells within start_snap_m of the robot are excused when the
+        robot itself stands in one (it is backing out of the inflated zone), and so are,
+        for a probe path, the cells within PROBE_CROSSING_TOL_M of the believed-occupied
+        cells it was planned across (``crossing``, (k, 2) points: the mapper may thicken
+        the wall a cell or two while the robot looks at it)."""
+        geo = cspace.geometry
+        cost = cspace.cost
+        h, w = cost.shape
+        robot = self.pose[:2]
+        cells = self._cells_ahead(geo, robot)
         escaping = True
         for cy, cx in cells:
             if not (0 <= cy < h and 0 <= cx < w):
@@ -671,11 +944,32 @@ class GoalPlanner:
             if math.isfinite(cost[cy, cx]):
                 escaping = False
                 continue
-            if escaping and math.dist(geo.cell_to_world(cy, cx), robot) <= \
-                    self.config.start_snap_m:
+            centre = geo.cell_to_world(cy, cx)
+            if escaping and math.dist(centre, robot) <= self.config.start_snap_m:
+                continue
+            if crossing is not None and len(crossing) and \
+                    np.hypot(*(crossing - centre).T).min() <= PROBE_CROSSING_TOL_M:
                 continue
             return True
         return False
+
+
+def _disc(shape, geo: GridGeometry, x: float, y: float, r: float):
+    """The cells whose centres lie within r of (x, y), and the cell holding the point
+    itself always, as (slices, boolean mask over them); None outside the grid."""
+    res = geo.resolution
+    h, w = shape
+    n = math.ceil(r / res) + 1
+    cy, cx = geo.world_to_cell(x, y)
+    y0, y1, x0, x1 = max(cy - n, 0), min(cy + n + 1, h), max(cx - n, 0), min(cx + n + 1, w)
+    if y1 <= y0 or x1 <= x0:
+        return None
+    yy, xx = np.mgrid[y0:y1, x0:x1]
+    disc = np.hypot(geo.origin_x + (xx + 0.5) * res - x,
+                    geo.origin_y + (yy + 0.5) * res - y) <= r
+    if y0 <= cy < y1 and x0 <= cx < x1:
+        disc[cy - y0, cx - x0] = True
+    return (slice(y0, y1), slice(x0, x1)), disc
 
 
 def _xy(p) -> str:
