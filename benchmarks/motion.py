@@ -35,7 +35,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import shapely
 from lockstep_runs import (
     FLOORPLANS,
     REPO,

@@ -505,3 +505,32 @@ def test_one_cycle_costs_well_under_a_millisecond_with_a_14m_map(capsys):
         print(f'\nMotionController.step on a 14 x 14 m map: mean {mean_ms:.3f} ms, '
               f'max {worst_ms:.3f} ms')
     assert mean_ms < 5.0 and worst_ms < 50.0
+
+
+def test_held_beside_a_wall_it_turns_to_the_way_out_and_leaves():
+    # Inside the inflated zone, 3 cm from a mapped wall ahead, with the next waypoint
+    # beside the wall and then away from it: the predictive check holds the forward
+    # motion but not the turn, so the robot turns, drives off and reaches the goal
+    # (before: both were scaled to zero and the robot stayed held, BLOCKED for ever).
+    wall_x = 2.0
+    start = (wall_x - RADIUS - 0.03, 0.0, 0.0)
+    loop = Loop(plant=Plant(pose=start))
+    loop.ctrl.set_map(wall_map(wall_x))
+    loop.ctrl.set_path([(start[0], 0.0), (start[0] - 0.05, 0.6), (1.0, 1.0)])
+    out = loop.run(20.0, until=lambda o: o.state == REACHED)
+    assert out.state == REACHED
+    assert math.dist(loop.plant.pose[:2], (1.0, 1.0)) < 0.05
+
+
+def test_the_turn_is_kept_when_the_forward_motion_is_held():
+    wall_x = 2.0
+    pose = (wall_x - RADIUS - 0.01, 0.0, 0.0)         # facing the wall, 1 cm off it
+    loop = Loop(plant=Plant(pose=pose))
+    loop.ctrl.set_map(wall_map(wall_x))
+    loop.ctrl.set_path([(pose[0], 1.0)])               # to the left, along the wall
+    loop.tick()
+    loop.tick()
+    v, w = loop.out.cmd
+    assert abs(v) < 0.01                               # held ...
+    assert w > 0.1                                     # ... but turning
+    assert any(r.startswith('predict:') for r in loop.out.reasons)

@@ -252,3 +252,15 @@ def test_predictive_footprint_check():
         predict_footprint_collision((1.0, 1.0, 0.0), 0.1, 0.0, cs, min_time_s=2.0)
     with pytest.raises(PlanningConfigError):
         time_to_collision((1.0, 1.0, 0.0), 0.1, 0.0, np.zeros((3, 3)))
+
+
+def test_running_along_a_wall_inside_the_margin_is_not_a_collision():
+    from robovac_planning.safety import time_to_collision
+    res = 0.05
+    occ = np.zeros((80, 60), np.int8)
+    occ[:, 40:] = OCCUPIED                         # wall face at x = 2.0
+    cspace = inflate(occ, GridGeometry(res, 0.0, -2.0))
+    x = 2.0 - 0.165 - 0.01                          # rim 1 cm from the face
+    assert time_to_collision((x, -1.0, math.pi / 2), 0.3, 0.0, cspace) == math.inf
+    assert time_to_collision((x, -1.0, math.pi / 2 - 0.3), 0.3, 0.0, cspace) < 1.0
+    assert time_to_collision((x, -1.0, math.pi / 2 + 0.3), 0.3, 0.0, cspace) == math.inf

@@ -13,8 +13,14 @@ import threading
 
 import numpy as np
 import pytest
-
-from conftest import BringupRun, csv_rows, floorplan, last_sim_time, wait_for, world_with_hole
+from conftest import (
+    BringupRun,
+    csv_rows,
+    floorplan,
+    last_sim_time,
+    wait_for,
+    world_with_hole,
+)
 
 pytestmark = pytest.mark.system
 
@@ -55,8 +61,8 @@ class RoguePilot:
         try:
             while self.ctx.ok():
                 self.executor.spin_once(timeout_sec=0.1)
-        except Exception:           # the context is shut down under us at the end
-            pass
+        except Exception as err:    # noqa: BLE001 - the context is shut down under us
+            self.spin_error = err
 
     def _on_clock(self, msg):
         self.sim_t = msg.clock.sec + msg.clock.nanosec * 1e-9
@@ -80,7 +86,7 @@ def _truth(out):
 
 def _speed(t, x, y, window_s=0.5):
     """Ground-truth speed (m/s) over the trailing window at every tick."""
-    k = max(1, int(round(window_s / np.median(np.diff(t)))))
+    k = max(1, round(window_s / np.median(np.diff(t))))
     d = np.hypot(x[k:] - x[:-k], y[k:] - y[:-k]) / (t[k:] - t[:-k])
     return t[k:], d
 
@@ -124,7 +130,7 @@ def test_full_speed_cmd_vel_from_outside_stops_short_of_a_wall(tmp_path):
     # houseexpo_139d9a8a: the dock faces north across the 4 m room to its north wall.
     run = _rogue_run(tmp_path, floorplan('houseexpo_139d9a8a'), seed=2)
     m = run.metrics()
-    t, x, y = _truth(run.out)
+    _, _, y = _truth(run.out)
     assert m['collisions'] == 0
     assert m['min_clearance_m'] >= 0.01
     assert y.max() - y[0] > 2.5, 'the robot never went near the wall'
@@ -137,7 +143,7 @@ def test_full_speed_cmd_vel_from_outside_stops_before_a_drop(tmp_path):
                             [(0.75, 1.75), (1.3, 1.75), (1.3, 2.45), (0.75, 2.45)])
     run = _rogue_run(tmp_path, world, seed=1)
     m = run.metrics()
-    t, x, y = _truth(run.out)
+    _, x, _ = _truth(run.out)
     assert m['falls'] == 0
     assert m['collisions'] == 0
     # The wheels sit on the body's axis, the cliff sensors 0.11 m ahead of them: stopped

@@ -489,11 +489,16 @@ class MotionController:
         # predictive footprint check on the map
         p = self.config.predict
         if p.enabled and self.cspace is not None and pose_ok and (v != 0.0 or w != 0.0):
-            scale = predict_footprint_collision(pose, v, w, self.cspace, p.horizon_s,
-                                                p.rate_hz, p.margin_m, p.min_time_s)
+            scale = self._predict(pose, v, w)
             if scale < 1.0:
-                v, w = v * scale, w * scale
+                # Slow the forward motion, not the turn: a round robot turning on the
+                # spot brings its rim no nearer to anything, and a robot held still
+                # beside a wall must be able to turn to the way out.
                 reasons.append(f'predict:{scale:.2f}')
+                if self._predict(pose, v * scale, w) >= 1.0:
+                    v = v * scale
+                else:
+                    v = 0.0
         # the sensors have the last word
         decision = self.safety.filter(v, w, now)
         reasons.extend(decision.reasons)
@@ -506,6 +511,11 @@ class MotionController:
         return out
 
     # --- pieces ---------------------------------------------------------------------------
+    def _predict(self, pose, v: float, w: float) -> float:
+        p = self.config.predict
+        return predict_footprint_collision(pose, v, w, self.cspace, p.horizon_s, p.rate_hz,
+                                           p.margin_m, p.min_time_s)
+
     def _dt(self, now: float) -> float:
         m = self.config.motion
         last, self._last_now = self._last_now, now

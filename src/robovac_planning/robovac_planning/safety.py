@@ -298,13 +298,18 @@ def _clearance_at(cspace: ConfigurationSpace, x: float, y: float) -> float:
     return float(value) - geo.resolution / 2.0
 
 
+APPROACH_TOLERANCE_M = 0.005
+
+
 def time_to_collision(pose, v: float, omega: float, cspace: ConfigurationSpace,
                       horizon_s: float = 1.0, rate_hz: float = 20.0,
                       margin_m: float = 0.02) -> float:
     """First time (s) within the horizon at which the robot's disc, moved by eqs
     3.15-3.17 at constant (v, omega), comes within ``margin_m`` of an obstacle of the map
     while getting closer to it than it is now; inf if none. Being closer than the
-    margin already is not a collision as long as the motion leads away."""
+    margin already is not a collision as long as the motion leads away or runs along
+    the obstacle (closer by less than ``APPROACH_TOLERANCE_M``: the interpolated
+    clearance wobbles by millimetres along a wall of cells)."""
     if not isinstance(cspace, ConfigurationSpace):
         raise PlanningConfigError(f'cspace must be a ConfigurationSpace, got {type(cspace).__name__}')
     for name, value in (('horizon_s', horizon_s), ('rate_hz', rate_hz)):
@@ -322,7 +327,7 @@ def time_to_collision(pose, v: float, omega: float, cspace: ConfigurationSpace,
         x += v * dt * math.cos(theta)
         y += v * dt * math.sin(theta)
         c = _clearance_at(cspace, x, y)
-        if c < limit and c < now:
+        if c < min(limit, now - APPROACH_TOLERANCE_M):
             return k * dt
     return math.inf
 
