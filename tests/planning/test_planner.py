@@ -160,7 +160,7 @@ def test_start_in_the_inflated_zone_snaps_within_bound_else_start_blocked():
 def test_goal_in_an_obstacle_snaps_within_goal_snap_else_goal_blocked():
     occ = room()
     occ[28:32, 58:62] = OCCUPIED            # a 20 cm box at (2.9..3.1, 1.4..1.6)
-    p, u = ready(occ, goal=(3.0, 1.5))
+    p, u = ready(occ, pose=(2.2, 1.5, 0.0), goal=(3.0, 1.5))
     # the box grown by 0.185 m leaves nothing within 0.2 m of its centre
     assert u.status == 'UNREACHABLE goal=3.000,1.500 reason=goal_blocked'
     p, u = ready(occ, goal=(3.0, 1.5), config=PlannerConfig(goal_snap_m=0.4))
@@ -730,7 +730,7 @@ def test_probe_path_is_blocked_only_by_cells_closed_off_its_crossing():
 def test_goal_and_start_blocked_and_probing_off_do_not_probe():
     occ = walled()
     occ[28:32, 58:62] = OCCUPIED            # a 20 cm box beyond the wall at (3.0, 1.5)
-    p, u = ready(occ, goal=(3.0, 1.5))
+    p, u = ready(occ, goal=(3.0, 1.5), config=PlannerConfig(goal_confirm_m=3.0))
     assert u.status == 'UNREACHABLE goal=3.000,1.500 reason=goal_blocked'
     assert p.probes == 0 and 'probe' not in u.message
     occ = walled()
@@ -771,3 +771,18 @@ def test_probe_parameters_are_checked():
     with pytest.raises(PlanningConfigError, match='probe_mark_radius_m'):
         PlannerConfig(probe_mark_radius_m=math.inf)
     PlannerConfig(probe_cost=4.0, cspace=CSpaceConfig(unknown_cost=math.inf))
+
+
+def test_a_goal_blocked_on_a_map_seen_from_afar_is_probed_then_confirmed_close_by():
+    # A table's legs seen from 2.5 m smear over the goal: go and look (probe); from
+    # within goal_confirm_m the same blocked goal is given up as goal_blocked.
+    occ = room()
+    occ[28:32, 58:62] = OCCUPIED            # believed occupied round (3.0, 1.5)
+    p, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.0, 1.5))
+    assert u.status.startswith('PLANNED goal=3.000,1.500 ') and u.status.endswith('probe=1')
+    assert math.dist(u.path[-1, :2], (3.0, 1.5)) < 0.05
+    p.update_pose(2.3, 1.5, 0.0, 1.0)       # close by now, and the controller is held
+    p.on_controller_status('BLOCKED goal=3.000,1.500', 1.0)
+    u = p.step(2.0)
+    assert u.status == 'UNREACHABLE goal=3.000,1.500 reason=goal_blocked'
+    assert len(u.path) == 0

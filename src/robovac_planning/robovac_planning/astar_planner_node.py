@@ -56,6 +56,8 @@ DESCRIPTIONS = {
     'max_probes': 'probe plans per goal after a strict no_path, then UNREACHABLE (0: off); '
                   'replans ending in a probe plan do not count against max_replans',
     'probe_cost': 'cost per cell length of believed-occupied cells in a probe plan',
+    'goal_confirm_m': 'a blocked goal farther than this from the robot is probed, not '
+                      'given up (a sonar arc seen from afar smears legs over it)',
     'probe_mark_radius_m': 'occupied cells this near a probe mark are confirmed, not probed again',
     'robot_radius_m': 'robot radius',
     'margin_m': 'clearance added to the radius when inflating',

@@ -159,6 +159,7 @@ class PlannerConfig:
     probe_cost: float = 30.0            # per cell length on a believed-occupied cell in a
                                         # probe plan (its inflation: less, see _probe_grid):
                                         # crossing a 10 cm wall weighs ~9 m of floor
+    goal_confirm_m: float = 1.0         # a blocked goal farther than this is probed too
     probe_mark_radius_m: float = 0.15   # looked-at wall: its occupied cells this near a
                                         # probe mark are confirmed (no later probe crosses)
     cspace: CSpaceConfig = field(default_factory=CSpaceConfig)
@@ -167,7 +168,7 @@ class PlannerConfig:
         for name in ('waypoint_spacing_m', 'pad_margin_m', 'max_grid_m', 'deviation_m'):
             _check(name, getattr(self, name), 'finite and > 0', lambda v: v > 0)
         for name in ('start_snap_m', 'goal_snap_m', 'mark_radius_m', 'mark_lifetime_s',
-                     'min_replan_period_s', 'probe_mark_radius_m'):
+                     'min_replan_period_s', 'probe_mark_radius_m', 'goal_confirm_m'):
             _check(name, getattr(self, name), 'finite and >= 0', lambda v: v >= 0)
         for name, low in (('search_factor', 1), ('max_marks', 0), ('max_replans', 0),
                           ('max_collisions', 1), ('max_probes', 0)):
@@ -520,15 +521,24 @@ class GoalPlanner:
                 raise Unreachable('start_blocked', f'no passable cell within '
                                   f'{cfg.start_snap_m} m of the start {_xy(start)}')
         goal_snap = 0.0
+        blocked_from_afar = False
         if not np.isfinite(cost[g_cell]):
-            g_cell = self._snap_goal(cspace, labels, goal, g_cell, labels[s_cell])
-            if g_cell is None:
-                raise Unreachable('goal_blocked', f'no passable cell within '
-                                  f'{cfg.goal_snap_m} m of the goal {_xy(goal)}')
-            goal_snap = math.dist(goal, geo.cell_to_world(*g_cell))
+            snapped = self._snap_goal(cspace, labels, goal, g_cell, labels[s_cell])
+            if snapped is None:
+                # Seen only from afar, a sonar's arc smears a leg or a table top's edge
+                # over the goal: go and look before calling it blocked.
+                if not (allow_probe and math.dist(start, goal) > cfg.goal_confirm_m):
+                    raise Unreachable('goal_blocked', f'no passable cell within '
+                                      f'{cfg.goal_snap_m} m of the goal {_xy(goal)}')
+                blocked_from_afar = True
+            else:
+                g_cell = snapped
+                goal_snap = math.dist(goal, geo.cell_to_world(*g_cell))
         probe = False
-        if labels[s_cell] != labels[g_cell]:
-            message = (f'goal {_xy(goal)} lies in a region the start {_xy(start)} does not '
+        if blocked_from_afar or labels[s_cell] != labels[g_cell]:
+            message = (f'goal {_xy(goal)} is blocked on a map seen from farther than '
+                       f'{cfg.goal_confirm_m} m' if blocked_from_afar else
+                       f'goal {_xy(goal)} lies in a region the start {_xy(start)} does not '
                        'connect to')
             if not allow_probe:
                 raise Unreachable('no_path', message)

@@ -119,6 +119,7 @@ astar_planner:
     max_collisions: 5             # per goal, then UNREACHABLE reason=collisions
     max_probes: 6                 # probe plans per goal after a strict no_path (0: off)
     probe_cost: 30.0              # per cell length of believed-occupied cells in a probe plan
+    goal_confirm_m: 1.0           # a blocked goal farther than this is probed, not given up
     probe_mark_radius_m: 0.15     # occupied cells this near a probe mark: confirmed, not probed again
     check_period_s: 0.1           # wall s between checks for a replan the rate limit deferred
     diagnostics_period_s: 1.0     # wall s between /diagnostics
