@@ -37,6 +37,15 @@ class RobotDimensions:
     brush_depth_m: float = 0.04        # along x
     max_speed_m_s: float = 0.35        # wheel free speed at full duty
     mass_kg: float = 2.5
+    # Wheel suspension (robot.py): each drive wheel is sprung, as a Roomba-class wheel
+    # module is: retracted against its stop in the normal stance (as rigid as a bolted
+    # wheel), pushed down by its spring when the body is lifted, e.g. by a caster riding up
+    # a bump, so that it keeps its grip. The centre of mass is on the wheel axle.
+    wheel_drop_m: float = 0.015        # wheel travel below the normal stance (wheel drop)
+    wheel_spring_n: float = 5.0        # spring force per wheel, retracted (normal stance)
+    suspension_rate_n_m: float = 100.0     # it falls by this per metre of drop
+    suspension_damping_n_s_m: float = 30.0
+    tyre_friction: float = 1.7         # treaded rubber tyre, see robot.py
     sonar_mounts: dict = field(default_factory=lambda: {
         # HC-SR04 at the front rim, +40 / 0 / -40 degrees (left is +y, positive yaw).
         'left': SensorMount(0.15 * math.cos(math.radians(40)), 0.15 * math.sin(math.radians(40)),

@@ -16,7 +16,7 @@ from shapely.geometry import Point, Polygon
 from .battery import Battery, BatteryConfig
 from .dirt import DirtField
 from .motor import DcMotor, MotorConfig
-from .robot import RobotHandles, create_robot
+from .robot import RobotHandles, apply_suspension, create_robot
 from .robot_geometry import ROBOT, RobotDimensions
 from .world_builder import BuiltWorld, build_world
 from .world_spec import WorldSpec
@@ -85,7 +85,8 @@ class Simulator:
         self.built: BuiltWorld = build_world(spec, client)
         err = self.rng.normal(0.0, config.wheel_radius_error_std, 2)
         self.wheel_radii = tuple(float(dims.wheel_radius_m * (1.0 + e)) for e in err)
-        self.robot: RobotHandles = create_robot(client, spec.start_pose, dims, self.wheel_radii)
+        self.robot: RobotHandles = create_robot(client, spec.start_pose, dims, self.wheel_radii,
+                                                config.gravity)
         self.view = WorldView(client, self.robot)
         mismatch = config.motor.gain_mismatch
         self.motors = (DcMotor(config.motor, 1.0 - mismatch / 2.0),
@@ -115,7 +116,9 @@ class Simulator:
 
     def _settle(self) -> None:
         """Let the robot come to rest on its wheels before time starts."""
+        dt = 1.0 / self.config.physics_rate_hz
         for _ in range(int(0.5 * self.config.physics_rate_hz)):
+            apply_suspension(self.client, self.robot, dt)
             pb.stepSimulation(physicsClientId=self.client)
 
     # --- stepping ------------------------------------------------------------------------
@@ -136,6 +139,7 @@ class Simulator:
                 pb.setJointMotorControl2(self.robot.body, joint, pb.VELOCITY_CONTROL,
                                          targetVelocity=target, force=motor.max_torque_nm,
                                          physicsClientId=self.client)
+            apply_suspension(self.client, self.robot, dt)
             pb.stepSimulation(physicsClientId=self.client)
             self.t += dt
             events += self._check_contacts()

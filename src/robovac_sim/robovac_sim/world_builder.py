@@ -21,6 +21,12 @@ from .world_spec import BoxObstacle, CylinderObstacle, WorldSpec, doorway_outsid
 
 FLOOR_THICKNESS_M = 1.0     # the floor slab is thick so a hole is a pit with real sides
 PIT_FLOOR_THICKNESS_M = 0.05
+# Bullet multiplies the two bodies' friction coefficients. The bare floor is 0.53 so that
+# with the robot's treaded tyre (1.7, robot.py) the pair is 0.9, rubber on a hard floor,
+# and the ball casters slide at 0.03; a rug or threshold (bumps, 0.9) grips the tyre at
+# 1.5, its pile and edge enveloped by the tread.
+FLOOR_FRICTION = 0.53
+BUMP_FRICTION = 0.9
 
 
 @dataclass
@@ -94,7 +100,8 @@ def build_world(spec: WorldSpec, client: int) -> BuiltWorld:
     free = free_region(spec)
     holes = shapely.union_all([Polygon(h.polygon) for h in spec.holes]) if spec.holes else None
     floor = free.difference(holes) if holes is not None else free
-    built.floor = _extrude(client, floor, -FLOOR_THICKNESS_M, 0.0, (0.85, 0.82, 0.75, 1), 0.9)
+    built.floor = _extrude(client, floor, -FLOOR_THICKNESS_M, 0.0, (0.85, 0.82, 0.75, 1),
+                           FLOOR_FRICTION)
     for hole in spec.holes:
         built.pits += _extrude(client, Polygon(hole.polygon), -hole.depth - PIT_FLOOR_THICKNESS_M,
                                -hole.depth, (0.3, 0.3, 0.3, 1), 0.9)
@@ -102,7 +109,7 @@ def build_world(spec: WorldSpec, client: int) -> BuiltWorld:
                            (0.6, 0.6, 0.65, 1), 0.3)
     for bump in spec.bumps:
         built.bumps += _extrude(client, Polygon(bump.polygon), 0.0, bump.height,
-                                (0.55, 0.35, 0.25, 1), 0.9)
+                                (0.55, 0.35, 0.25, 1), BUMP_FRICTION)
     for obs in spec.obstacles:
         built.obstacles.append(_obstacle(client, obs))
     built.dock = _dock(client, spec.dock_pose)
