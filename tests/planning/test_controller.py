@@ -368,7 +368,7 @@ def test_a_slipping_stall_is_missed_by_the_encoders_and_seen_by_the_acceleromete
             if out.collision_point is not None:
                 break
         assert out.collision_kind == 'impact', speed
-        assert t_contact is not None and loop.t - t_contact <= 0.25, speed
+        assert t_contact is not None and loop.t - t_contact <= 0.45, speed
         assert out.status == 'COLLISION goal=3.000,0.000 count=1'
         assert loop.ctrl.collisions == 1 and loop.ctrl.collision_kinds['impact'] == 1
 
@@ -414,12 +414,34 @@ def test_impact_detector_ignores_starts_stops_turns_and_noise():
     assert rng_loop.ctrl.collisions == 0 and rng_loop.ctrl.impact.impacts == 0
 
 
+def test_a_bump_that_slows_the_body_for_a_moment_is_no_impact():
+    # A rug edge: 0.2 m/s, the body loses 40 % of it over 0.15 s, then catches up.
+    det = ImpactDetector(ImpactConfig())
+    accel = [0.5] * 40
+    accel[20:23] = [0.5 - 0.53] * 3                     # -0.08 m/s over three ticks
+    accel[24:27] = [0.5 + 0.53] * 3                     # and back
+    hits = []
+    for k in range(40):
+        det.record_command(k * DT, 0.2)
+        det.add_sample(k * DT, accel[k])
+        hits.append(det.process(k * DT))
+    assert not any(hits)
+    wall = ImpactDetector(ImpactConfig())               # the same drop that stays: a wall
+    accel = [0.5] * 20 + [0.5 - 0.53] * 3 + [0.5 - 2.0] * 2 + [0.5] * 15
+    hits = []
+    for k in range(40):
+        wall.record_command(k * DT, 0.2)
+        wall.add_sample(k * DT, accel[k])
+        hits.append(wall.process(k * DT))
+    assert sum(hits) == 1
+
+
 def test_impact_samples_are_judged_by_stamp_whatever_the_arrival_order():
     def run(imu_first):
         det = ImpactDetector(ImpactConfig())
         hits = []
         accel = [0.5] * 30
-        accel[20] = -1.0                                   # the impact, 1.5 below level
+        accel[20] = -3.5                # the impact: 4 below level, 0.2 m/s lost in a tick
         for k in range(30):
             t = k * DT
             if imu_first:
@@ -434,7 +456,7 @@ def test_impact_samples_are_judged_by_stamp_whatever_the_arrival_order():
         return hits
     first, late = run(True), run(False)
     assert sum(first) == sum(late) == 1
-    assert first.index(True) == 22 and late.index(True) == 23   # confirmed 2 samples on
+    assert first.index(True) == 26 and late.index(True) == 27   # confirmed 6 samples on
 
 
 # --- robustness, configuration, cost --------------------------------------------------------

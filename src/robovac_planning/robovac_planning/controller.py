@@ -110,14 +110,17 @@ class ImpactConfig:
                                        # braking on purpose is no impact
     min_speed_m_s: float = 0.05        # commanded speeds below this are not judged (R_v)
     baseline_samples: int = 4          # samples of the running level before judging
-    confirm_samples: int = 2           # following samples in which the body must not
-                                       # regain half the lost speed (a bump would)
+    confirm_samples: int = 6           # following samples (0.3 s) in which the body must
+                                       # not regain half the drop (a bump would) ...
+    lost_speed_fraction: float = 0.5   # ... and must have lost this much of the commanded
+                                       # speed by their end: a wall stops the body, a rug
+                                       # edge (8 mm, sprung wheels) only slows it
     motor_time_constant_s: float = 0.1  # the motors' nominal lag (motor_control.py)
 
     def __post_init__(self):
         _check('impact.enabled', self.enabled, bool)
         for name in ('threshold_m_s2', 'steady_accel_m_s2', 'min_speed_m_s',
-                     'motor_time_constant_s'):
+                     'motor_time_constant_s', 'lost_speed_fraction'):
             _check(f'impact.{name}', getattr(self, name))
         _check('impact.baseline_samples', self.baseline_samples, int, 1, strict=False)
         _check('impact.confirm_samples', self.confirm_samples, int, 0, strict=False)
@@ -189,8 +192,10 @@ class ImpactDetector:
     leaks in (+0.5 m/s^2 in the simulator), so it is compared with its own running
     level over ``baseline_samples`` steady samples. An impact is a drop of more than
     ``threshold_m_s2`` below that level, confirmed when in the next
-    ``confirm_samples`` samples the body does not regain half of it (passing a bump
-    decelerates too, then catches up). Only steady commands above ``min_speed_m_s``
+    ``confirm_samples`` samples the body does not regain half of it and, by their end,
+    the residual integrated over them says the body lost ``lost_speed_fraction`` of
+    the commanded speed (passing a bump decelerates too, but keeps most of its speed
+    and then catches up). Only steady commands above ``min_speed_m_s``
     are judged, so starting, braking and the safety layer's slowing never count.
 
     Samples are judged in stamp order against the command history by stamp, so the
@@ -261,14 +266,18 @@ class ImpactDetector:
         sign = 1.0 if ra >= 0 else -1.0
         resid = sign * (accel - a_exp)
         if self._candidate is not None:
-            level, drop, seen = self._candidate
+            level, drop, seen, lost = self._candidate
             if not moving or resid - level >= 0.5 * abs(drop):
                 self._candidate = None
                 self._baseline.clear()
                 return False
-            self._candidate[2] = seen + 1
-            if self._candidate[2] >= c.confirm_samples:
-                return self._fire(drop)
+            lost += (resid - level) * self.period_s
+            self._candidate[2:] = [seen + 1, lost]
+            if seen + 1 >= c.confirm_samples:
+                if -lost >= c.lost_speed_fraction * abs(ra):
+                    return self._fire(drop)
+                self._candidate = None          # slowed, not stopped: a bump
+                self._baseline.clear()
             return False
         if not (moving and abs(a_exp) <= c.steady_accel_m_s2):
             self._baseline.clear()
@@ -279,7 +288,7 @@ class ImpactDetector:
             if drop <= -c.threshold_m_s2:
                 if c.confirm_samples == 0:
                     return self._fire(drop)
-                self._candidate = [level, drop, 0]
+                self._candidate = [level, drop, 0, drop * self.period_s]
                 return False
         self._baseline.append(resid)
         return False

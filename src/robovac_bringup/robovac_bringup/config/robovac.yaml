@@ -200,7 +200,8 @@ pid_controller:
       steady_accel_m_s2: 0.25     # judged only while the command is steady
       min_speed_m_s: 0.05
       baseline_samples: 4
-      confirm_samples: 2          # no rebound (a bump) in this many samples after
+      confirm_samples: 6          # no rebound (a bump) in this many samples after ...
+      lost_speed_fraction: 0.5    # ... and this much of the commanded speed lost by then
       motor_time_constant_s: 0.1
     map:                          # /map -> configuration space for the predictive check
       occupied_threshold: 65
