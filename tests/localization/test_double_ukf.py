@@ -18,7 +18,11 @@ import math
 
 import numpy as np
 import pytest
-from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+from filterpy.kalman import (
+    MerweScaledSigmaPoints,
+    UnscentedKalmanFilter,
+    unscented_transform,
+)
 from robovac_localization.double_ukf import DoubleUkf, is_spd, sigma_points
 from robovac_localization.models import (
     BA,
@@ -28,6 +32,7 @@ from robovac_localization.models import (
     KW,
     S_WIN,
     SG,
+    SW,
     TH,
     LocalizationConfig,
     V,
@@ -53,7 +58,7 @@ FAST_DT = 1.0 / CFG.fast_rate_hz
 SLOW_DT = 1.0 / CFG.slow_rate_hz
 K = CFG.fast_steps_per_slow
 LEAD_S = 0.5 * FAST_DT          # the lead slow_step hands the wheel model
-HELD = [SG, KW]                 # the states the gyro's update must not move
+HELD = [SG, KW, SW]             # the states the gyro's update must not move
 FREE = [i for i in range(DIM_X) if i not in HELD]
 
 
@@ -228,7 +233,7 @@ def test_double_ukf_is_close_to_but_not_the_same_as_filterpy_on_the_nonlinear_mo
     the plain update here (nothing held) and both restart the wheels' window."""
     x0 = np.zeros(DIM_X)
     x0[TH], x0[V], x0[W] = 0.3, 0.2, 0.6
-    p0 = np.diag([1e-4, 1e-4, 1e-3, 1e-2, 1e-2, 2.5e-5, 4e-4, 2.5e-3, 1e-12, 1e-8, 1e-4])
+    p0 = np.diag([1e-4, 1e-4, 1e-3, 1e-2, 1e-2, 2.5e-5, 4e-4, 2.5e-3, 1e-12, 1e-8, 1e-4, 2.5e-5])
     ukf = DoubleUkf(CFG, x0=x0, p0=p0, consider=())
     ref = _filterpy_ukf(motion, yaw_rate_measurement, x0, p0, None,
                         np.array([[CFG.gyro_noise_std ** 2]]))
@@ -249,23 +254,44 @@ def test_double_ukf_is_close_to_but_not_the_same_as_filterpy_on_the_nonlinear_mo
         d = residual_x(ukf.x, ref.x)
         max_pos = max(max_pos, float(np.hypot(d[X], d[Y])))
         max_th = max(max_th, abs(float(d[TH])))
-        max_cal = max(max_cal, float(np.max(np.abs(d[[BG, SG, KW, D_W]]))))
+        max_cal = max(max_cal, float(np.max(np.abs(d[[BG, SG, KW, D_W, SW]]))))
         max_any = max(max_any, float(np.max(np.abs(d))))
-        keep = [i for i in range(DIM_X) if i != BA]    # see the note below
         rel = np.abs(ukf.P - ref.P) / np.sqrt(np.outer(np.diag(ref.P), np.diag(ref.P)))
-        max_p = max(max_p, float(np.max(rel[np.ix_(keep, keep)])))
+        max_p = max(max_p, float(np.max(rel)))
     assert abs(wrap(ukf.x[TH] - (0.3 + 0.6 * 5.0))) < 0.1      # it did turn 3 rad
     assert abs(wrap(ref.x[TH] - (0.3 + 0.6 * 5.0))) < 0.1
-    # measured: 3.2e-4 m, 2.2e-4 rad (4e-5 m, 2e-5 rad before the accelerometer bias
-    # state, whose fast random walk the carried points keep), and on P a few % (the shape
-    # the carried points keep); the held (consider) update instead is further off
-    # (measured with the consider update: 4.9e-4 m, 9.0e-4 rad, 9.7e-4)
-    assert max_pos < 5e-4 and max_th < 4e-4, (max_pos, max_th)
-    assert max_cal < 5e-4, max_cal                 # bias, scale, curvature, wheel heading
-    assert max_p < 0.1, max_p                      # P, relative to its standard deviations
-    # Not asserted, an open question: the accelerometer bias's variance comes out 3x
-    # smaller in the double UKF than in filterpy's (0.0043 vs 0.0131 after 5 s).
+    # measured: 6.4e-6 m, 6.6e-7 rad, 6.8e-7 on the calibration states, and on P 0.6 %
+    # at most (the shape the carried points keep)
+    assert max_pos < 2e-5 and max_th < 2e-6, (max_pos, max_th)
+    assert max_cal < 2e-6, max_cal                 # bias, scales, curvature, wheel heading
+    assert max_p < 0.02, max_p                     # P, relative to its standard deviations
+    # The accelerometer bias included. Its variance once came out 3x smaller than
+    # filterpy's (0.0043 vs 0.0131 after 5 s; an EKF on this model, exact for b_a, v and
+    # s_win, which enter linearly, says 0.0131 too): _remap factored the carried spread
+    # with a jitter of 1e-12, as large as the spread's smallest eigenvalue -- the window
+    # restarted exactly, s_win - v dt - b_a dt^2 keeps the 1e-12 of s_win -- so the map
+    # lost half of the first fast step's Q on b_a in every window.
+    assert ukf.P[BA, BA] == pytest.approx(ref.P[BA, BA], rel=1e-6)
+    assert ukf.P[BA, BA] == pytest.approx(0.0131, abs=1e-4)
     assert max_any > 1e-12          # not identical: the remap is not a redraw on this model
+
+
+def test_the_carried_points_are_the_covariance_at_every_fast_step():
+    """After every fast step the carried points' spread is P, exactly, also in the first
+    step of a window, where the spread of the propagated points is nearly singular (the
+    restarted accumulator s_win, known to 1e-12): the affine remap must not regularise
+    the factor it inverts."""
+    ukf = DoubleUkf(CFG)
+    _warm(ukf, v=0.2, w=0.3)
+    f = ukf.fast
+    for k in range(3 * K):
+        ukf.fast_step(FAST_DT, 0.05, 0.3)
+        mean, spread = unscented_transform(ukf.points, f.Wm, f.Wc, None, state_mean, residual_x)
+        scale = np.sqrt(np.outer(np.diag(ukf.P), np.diag(ukf.P)))
+        assert np.max(np.abs(spread - ukf.P) / scale) < 1e-6, k
+        assert np.allclose(residual_x(mean, ukf.x), 0.0, atol=1e-9)
+        if k % K == K - 1:
+            ukf.slow_step(0.2, _wheel_heading(ukf, 0.3))
 
 
 def test_slow_step_hands_the_wheel_model_its_window_and_the_lead():
@@ -303,7 +329,7 @@ def test_heading_mean_and_residual_wrap_across_pi():
     x = np.zeros(DIM_X)
     x[TH], x[V] = math.pi - 0.001, 0.1
     s = pts.sigma_points(x, np.diag([1e-4, 1e-4, 1e-2, 1e-4, 1e-4, 1e-6, 4e-4, 2.5e-3,
-                                     1e-12, 1e-8, 0.01]))
+                                     1e-12, 1e-8, 0.01, 2.5e-5]))
     assert np.any(s[:, TH] < 0) and np.all(np.abs(s[:, TH]) <= math.pi)
     assert state_mean(s, pts.Wm)[TH] == pytest.approx(math.pi - 0.001, abs=1e-9)
     assert abs(np.dot(pts.Wm, s[:, TH]) - (math.pi - 0.001)) > 0.1   # a plain mean fails
@@ -490,7 +516,7 @@ def test_covariance_stays_symmetric_positive_definite_over_10k_random_steps():
 
 
 def _bad_matrix():
-    p = np.diag([1e-4, 1e-4, 1e-4, 1e-2, -1e-2, 1e-6, 4e-4, 2.5e-3, 1e-12, 1e-8, 0.01])
+    p = np.diag([1e-4, 1e-4, 1e-4, 1e-2, -1e-2, 1e-6, 4e-4, 2.5e-3, 1e-12, 1e-8, 0.01, 2.5e-5])
     assert np.linalg.eigvalsh(p)[0] < 0
     return p
 
@@ -560,15 +586,15 @@ def test_a_lost_covariance_in_the_fast_filter_resets_to_the_last_good_state():
 
 def test_the_gyro_update_holds_its_scale_and_the_wheel_curvature():
     """The gyro cannot tell its scale from an unmodelled yaw acceleration, so its update
-    is a consider (Schmidt) update on s_g and k_w: their gain rows are zero, P follows the
-    Joseph form for that gain. Every other state and covariance is then exactly the plain
-    update's, the held block keeps its prior, and P = P_plain + D S D^T stays SPD. The
-    wheels' update is not held: it moves s_g and k_w through the cross-covariances with
-    omega (and the wheel heading) that the steps built.
+    is a consider (Schmidt) update on s_g, k_w and s_w: their gain rows are zero, P
+    follows the Joseph form for that gain. Every other state and covariance is then
+    exactly the plain update's, the held block keeps its prior, and P = P_plain + D S D^T
+    stays SPD. The wheels' update is not held: it moves all three through the
+    cross-covariances with omega (and the wheel heading) that the steps built.
 
     The moment: the second gyro sample of a turn from a straight drive. omega's prior is
     the first sample's, not yet correlated with s_g, so a plain update reads the yaw
-    acceleration as scale (it moves s_g by 0.002 here, a tenth of its prior sigma)."""
+    acceleration as scale (it moves s_g by 0.0005 here, a twentieth of its prior sigma)."""
     held = DoubleUkf(CFG)
     _warm(held, v=0.2, w=0.0)                   # straight: the wheels' heading stays 0
     rates = [0.5, 0.6, 0.6, 0.6, 0.6]           # then a turn, one window of it
@@ -578,12 +604,12 @@ def test_the_gyro_update_holds_its_scale_and_the_wheel_curvature():
     prior = held.x.copy(), held.P.copy()        # the motion leaves s_g and k_w as they are
     assert held.fast_step(FAST_DT, 0.0, rates[1]) and plain.fast_step(FAST_DT, 0.0, rates[1])
     assert held.x[HELD] == pytest.approx(prior[0][HELD], abs=1e-12)
-    assert abs(plain.x[SG] - prior[0][SG]) > 1e-3           # the plain update moves it
+    assert abs(plain.x[SG] - prior[0][SG]) > 2.5e-4         # the plain update moves it
     assert np.allclose(held.x[FREE], plain.x[FREE], rtol=0, atol=1e-12)
     assert np.allclose(held.P[FREE], plain.P[FREE], rtol=0, atol=1e-15)
     assert np.allclose(held.P[np.ix_(HELD, HELD)], prior[1][np.ix_(HELD, HELD)],
                        rtol=1e-9, atol=1e-13)
-    assert plain.P[SG, SG] < 0.995 * prior[1][SG, SG]
+    assert plain.P[SG, SG] < 0.999 * prior[1][SG, SG]
     assert is_spd(held.P)
     assert np.linalg.eigvalsh(held.P - plain.P)[0] > -1e-15
     # the rest of the window: still held; then the wheels move both
@@ -592,9 +618,9 @@ def test_the_gyro_update_holds_its_scale_and_the_wheel_curvature():
     assert held.x[HELD] == pytest.approx(prior[0][HELD], abs=1e-12)
     before = held.x.copy()
     assert held.slow_step(0.2, sum(rates) * FAST_DT)
-    assert np.all(np.abs(held.x[HELD] - before[HELD]) > 1e-4), held.x[HELD] - before[HELD]
+    assert np.all(np.abs(held.x[HELD] - before[HELD]) > 5e-5), held.x[HELD] - before[HELD]
     corr = held.P / np.sqrt(np.outer(np.diag(held.P), np.diag(held.P)))
-    # measured: -0.73 and -0.095
+    # measured: -0.48 and -0.066
     assert abs(corr[SG, W]) > 0.1 and abs(corr[KW, W]) > 0.01, (corr[SG, W], corr[KW, W])
     assert is_spd(held.P)
 
@@ -627,11 +653,15 @@ def _stop_and_go(v_max=0.25, w_max=1.2, ramp_s=0.3):
     return np.array(knots)
 
 
-def _calibration_run(bias=0.01, scale=0.02, curvature=0.02, seed=0):
+def _calibration_run(bias=0.01, scale=0.02, curvature=0.02, seed=0, config=None,
+                     standstill=True):
     """The stop-and-go drive through the double UKF: the gyro reads (1 + scale) w + bias
     (sampled at its stamps, with its noise); the wheels are perfect but curve by
     `curvature` rad per metre: their heading is the true one plus curvature * distance.
-    Returns the filter, the true final heading and the truth's trace per slow step."""
+    With `standstill`, the filter is told when the wheels have stood still for
+    standstill_s, as the Localizer tells it. Returns the filter, the true final heading
+    and the truth's trace per slow step."""
+    config = config or CFG
     knots = _stop_and_go()
     h = 1e-3                                        # the truth, finely integrated
     t = np.arange(0.0, knots[-1, 0] + h / 2, h)
@@ -639,15 +669,18 @@ def _calibration_run(bias=0.01, scale=0.02, curvature=0.02, seed=0):
     w = np.interp(t, knots[:, 0], knots[:, 2])
     th = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * h)])
     s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * h)])
+    moving = (np.abs(v) > 0) | (np.abs(w) > 0)
+    last_moved = np.maximum.accumulate(np.where(moving, t, -np.inf))
     rng = np.random.default_rng(seed)
-    ukf = DoubleUkf(CFG)
+    ukf = DoubleUkf(config)
     stride = round(FAST_DT / h)
     gyro_heading, trace = 0.0, []
     for k in range(1, round(knots[-1, 0] / FAST_DT) + 1):
         i, i0 = k * stride, (k - 1) * stride
-        gyro = (1.0 + scale) * w[i] + bias + rng.normal(0.0, CFG.gyro_noise_std)
-        accel = (v[i] - v[i0]) / FAST_DT + rng.normal(0.0, CFG.accel_noise_std)
-        ukf.fast_step(FAST_DT, accel, gyro)
+        gyro = (1.0 + scale) * w[i] + bias + rng.normal(0.0, config.gyro_noise_std)
+        accel = (v[i] - v[i0]) / FAST_DT + rng.normal(0.0, config.accel_noise_std)
+        still = standstill and t[i] - last_moved[i] >= config.standstill_s
+        ukf.fast_step(FAST_DT, accel, gyro, still)
         gyro_heading += gyro * FAST_DT
         if k % K == 0:
             j = (k - K) * stride
@@ -656,28 +689,39 @@ def _calibration_run(bias=0.01, scale=0.02, curvature=0.02, seed=0):
     return ukf, np.array(trace)
 
 
+# A gyro 2 % off is two sigma of the default prior (1 %): the calibration tests admit it.
+CAL_CFG = LocalizationConfig(gyro_scale_std=0.02)
+
+
 def test_the_two_sensors_calibrate_gyro_bias_gyro_scale_and_wheel_curvature():
-    """Stop-and-go with on-the-spot turns both ways: standing still pins the bias, turns
-    on the spot (wheel heading good, no curvature) the gyro's scale, straight drives
-    (gyro good) the wheels' curvature. Over 12 noise seeds the final errors were at most
-    15 % (bias), 8 % (scale) and 30 % (curvature, low on every seed; the filter's own
-    sigma says 37 %: on a 4 s straight the bias's remaining 0.002 rad/s is 40 % of the
-    curvature's 0.02 rad, and the heading's R is the quantization's 0.019 rad); the final
-    heading error was at most 0.095 rad (0.13 during the run) against 1.1-1.2 rad for the
-    gyro alone and 0.27 rad for the wheels alone. Seed 0 ends 1 %, 8 % and 3 % off, and
-    0.014 rad. The tolerances (25 %, 15 %, 40 %, 3 sigma) hold for all 12 seeds."""
+    """Stop-and-go with on-the-spot turns both ways: standing still pins the bias (the
+    zero angular-rate update), turns on the spot (wheel heading good, no curvature) the
+    gyro's scale against the wheels' (s_g - s_w: which of the two is off, turns cannot
+    tell, so the split follows the priors, 2 % and 0.5 %), straight drives (gyro good)
+    the wheels' curvature. Over 12 noise seeds the final errors were at most 19 % (bias:
+    the last stand's 2 s of gyro samples), 9 % (scale) and 27 % (curvature; 41 % without
+    the standstill update, whose bias the 4 s straights need: there the bias's remaining
+    0.002 rad/s is 40 % of the curvature's 0.02 rad); the final heading error was at most
+    0.12 rad (0.14 during the run) against 1.1-1.2 rad for the gyro alone and 0.27 rad
+    for the wheels alone. Seed 0 ends 11 %, 5 % and 12 % off, and 0.033 rad. The
+    tolerances (25 %, 15 %, 40 %, 3 sigma) hold for all 12 seeds."""
     bias, scale, curvature = 0.01, 0.02, 0.02
-    ukf, trace = _calibration_run(bias, scale, curvature)
+    ukf, trace = _calibration_run(bias, scale, curvature, config=CAL_CFG)
     t, th, s, gyro_heading = trace[-1, :4]
     x = trace[-1, 4:]
     assert t > 115.0 and s > 10.0
     assert np.all(np.abs(np.diff(trace[:, 2])) < 0.1)          # it stood, drove, turned
     assert np.ptp(np.unwrap(trace[:, 1])) > 2 * math.pi / 3
-    sd = np.sqrt(np.diag(ukf.P))
-    for i, truth, tol in ((BG, bias, 0.25), (SG, scale, 0.15), (KW, curvature, 0.4)):
-        assert abs(x[i] - truth) < tol * truth, (i, x[i], sd[i])
-        assert abs(x[i] - truth) < 3.0 * sd[i], (i, x[i], sd[i])      # and it knows it
-    assert sd[SG] < 0.25 * CFG.gyro_scale_std and sd[KW] < 0.25 * CFG.wheel_curvature_std
+    assert ukf.health.standstill_updates > 500
+    p = ukf.P
+    relative = x[SG] - x[SW], math.sqrt(p[SG, SG] + p[SW, SW] - 2.0 * p[SG, SW])
+    for (value, sd), truth, tol in (((x[BG], math.sqrt(p[BG, BG])), bias, 0.25),
+                                    (relative, scale, 0.15),
+                                    ((x[KW], math.sqrt(p[KW, KW])), curvature, 0.4)):
+        assert abs(value - truth) < tol * truth, (value, truth, sd)
+        assert abs(value - truth) < 3.0 * sd, (value, truth, sd)      # and it knows it
+    assert relative[1] < 0.3 * CAL_CFG.gyro_scale_std
+    assert math.sqrt(p[KW, KW]) < 0.25 * CAL_CFG.wheel_curvature_std
     # the heading: better than either sensor alone
     err = abs(float(wrap(x[TH] - th)))
     gyro_only = abs(float(wrap(gyro_heading - th)))
@@ -719,3 +763,55 @@ def test_standing_still_the_wheels_pin_the_gyro_bias_within_seconds():
     assert abs(ukf.x[KW]) < 0.1 * CFG.wheel_curvature_std
     assert ukf.P[SG, SG] > 0.9 * CFG.gyro_scale_std ** 2
     assert ukf.P[KW, KW] > 0.9 * CFG.wheel_curvature_std ** 2
+
+
+# ----------------------------------------------------------------------------- standing still
+
+def _stand(ukf, seconds, bias, seed=0, still=True, rate=0.0):
+    """`seconds` of a gyro reading rate + bias (and its noise) on wheels that do not tick
+    -- told `still`, as if the encoders had missed a turn at rate -- and a wheels' heading
+    of rate * t."""
+    rng = np.random.default_rng(seed)
+    for k in range(1, round(seconds / FAST_DT) + 1):
+        ukf.fast_step(FAST_DT, rng.normal(0.0, CFG.accel_noise_std),
+                      rate + bias + rng.normal(0.0, CFG.gyro_noise_std), still)
+        if k % K == 0:
+            assert ukf.slow_step(0.0, float(wrap(rate * k * FAST_DT)))
+
+
+def test_standing_still_the_zero_rate_update_reads_the_bias_in_a_second():
+    """Told that the wheels stand still, the filter fuses omega = 0 at every fast step, so
+    every gyro sample is a sample of the bias: 1 s of them (20 samples of 0.01 rad/s)
+    gives it to 0.0021 rad/s (1 sigma), where the wheels' heading alone, quantized to a
+    tick, needs 10 s for 80-96 % of it (the test above). Over 8 seeds the estimate was
+    at 59-104 % of the bias after 1 s (seed 0: 96 %); the wheels alone at 10 %."""
+    bias = 0.01
+    plain, still = DoubleUkf(CFG), DoubleUkf(CFG)
+    _stand(plain, 1.0, bias, still=False)
+    _stand(still, 1.0, bias)
+    assert plain.health.standstill_updates == 0 and still.health.standstill_updates == 20
+    assert plain.x[BG] < 0.3 * bias                             # the wheels: barely started
+    assert abs(still.x[BG] - bias) < 0.5 * bias, still.x[BG]
+    sd = math.sqrt(still.P[BG, BG])
+    assert sd < 0.5 * math.sqrt(plain.P[BG, BG]) and abs(still.x[BG] - bias) < 3.0 * sd
+    assert abs(still.x[W]) < 1e-3 and still.P[W, W] < 4e-6      # omega pinned at zero
+    # standstill says nothing about the scales or the curvature
+    for i, prior in ((SG, CFG.gyro_scale_std), (KW, CFG.wheel_curvature_std),
+                     (SW, CFG.wheel_turn_scale_std)):
+        assert abs(still.x[i]) < 0.05 * prior and still.P[i, i] > 0.9 * prior ** 2
+    assert is_spd(still.P) and still.health.resets == 0
+    # nor about v: it stays the wheels' and the accelerometer's business
+    assert still.P[V, V] == pytest.approx(plain.P[V, V], rel=0.05)
+
+
+def test_no_zero_rate_update_while_the_gyro_sees_a_turn_the_encoders_missed():
+    """A turn starts before the first encoder tick: 'still' wheels with a gyro at 0.3
+    rad/s are a slow start, not a bias -- the gate (0.03 rad/s from the bias) skips the
+    update, and the bias is left alone."""
+    ukf = DoubleUkf(CFG)
+    _stand(ukf, 1.0, 0.0, rate=0.3)
+    assert ukf.health.standstill_updates == 0
+    assert abs(ukf.x[BG]) < 0.003 and abs(ukf.x[W] - 0.3) < 0.05
+    off = DoubleUkf(LocalizationConfig(standstill_gyro_gate=0.0))      # 0 switches it off
+    _stand(off, 1.0, 0.01)
+    assert off.health.standstill_updates == 0

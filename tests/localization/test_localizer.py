@@ -11,6 +11,7 @@ from robovac_localization.localizer import (
     Sample,
 )
 from robovac_localization.models import (
+    BG,
     DIM_X,
     SG,
     TH,
@@ -150,6 +151,49 @@ def test_double_localizer_ends_within_2_cm_on_a_straight_drive():
     assert p.shape == (DIM_X, DIM_X) and np.all(np.linalg.eigvalsh(p) > 0)
 
 
+def _standing_then_driving(bias=0.008, still_s=1.5, rate_hz=20.0):
+    """A gyro reading a bias of 0.008 rad/s (plus its noise) on a robot standing for 1.5
+    s, then driving off straight at 0.2 m/s (wheels quantized to their 20 slots)."""
+    tick = 2 * math.pi / CFG.encoder_counts_per_rev
+    rng = np.random.default_rng(0)
+    out = []
+    for k in range(round(3.0 * rate_hz) + 1):
+        t = round(k / rate_hz, 9)
+        s = max(0.0, t - still_s) * 0.2
+        angle = math.floor(s / CFG.wheel_radius_m / tick) * tick
+        out.append(Sample(t, (0.0, bias + rng.normal(0.0, CFG.gyro_noise_std)), (angle, angle)))
+    return out
+
+
+def test_the_wheels_standing_still_start_the_zero_rate_updates():
+    """Still once neither wheel has ticked for standstill_s (0.25 s), on samples whose
+    wheels are up to date; the first tick ends it. The bias then comes from the gyro
+    itself: by the last still sample (1.55 s) it is at 0.0053 +- 0.0018 of the 0.008
+    (0.0047-0.0070 over 6 noise seeds); the wheels' heading alone, quantized to a
+    tick, has it at 0.0014-0.0017 +- 0.0045."""
+    samples = _standing_then_driving()
+
+    def run(config, drop=None):
+        loc, bias = Localizer(config, 'double'), None
+        for i, s in enumerate(samples):
+            loc.step(Sample(s.t, s.imu, None) if i == drop else s)
+            if s.t == 1.55:
+                bias = loc.filter.x[BG], math.sqrt(loc.filter.P[BG, BG])
+        return loc.filter.health.standstill_updates, bias
+
+    first_tick = next(s.t for s in samples if s.wheels != samples[0].wheels)
+    assert first_tick == pytest.approx(1.6)
+    n, (bias, sd) = run(CFG)
+    assert n == 27                      # the IMU samples at 0.25 .. 1.55 s
+    assert abs(bias - 0.008) < 0.0035 and sd < 0.0025, (bias, sd)
+    n, (bias, sd) = run(LocalizationConfig(standstill_gyro_gate=0.0))
+    assert n == 0 and bias < 0.003 and sd > 0.004, (bias, sd)
+    # a lost wheel message is no standstill: that sample is not updated, the next is
+    assert run(CFG, drop=10)[0] == 26
+    # nor is a robot that only just stopped ticking: standstill_s must pass first
+    assert run(LocalizationConfig(standstill_s=1.0))[0] == 12      # 1.0 .. 1.55 s
+
+
 def test_double_localizer_through_the_sync_equals_feeding_in_order():
     samples, _ = synthetic_drive(duration_s=5.0)
     direct = Localizer(CFG, 'double')
@@ -191,14 +235,21 @@ def synthetic_spin(gyro_scale=0.03, start=(3.0, -1.0), rate_hz=20.0):
     return samples, np.array(headings)
 
 
+# A gyro 3 % off is three sigma of the default prior (1 %, the MPU9250's and the
+# simulator's): a spin of 9 s would not teach it that; these tests tell the filter so.
+SPIN_CFG = LocalizationConfig(gyro_scale_std=0.03)
+
+
 def test_double_localizer_feeds_the_wheels_cumulative_heading_and_follows_it():
     """The slow step gets wrap(the wheels' heading since the first sample), not a yaw
     rate; with a gyro 3 % too fast the double estimate follows the wheels through 1.5
-    turns (measured: 0.007 rad at the end, 0.02 at worst, s_g 0.029) where the gyro alone
-    ends 0.29 rad off."""
+    turns (measured: 0.014 rad at the end, 0.02 at worst, s_g 0.028; the wheels' own
+    turn scale, which a spin one way cannot tell from the gyro's, stays near its prior's
+    zero at -0.0007) where the gyro alone ends 0.29 rad off. (With the default 1 % prior
+    on the gyro: 0.11 rad, s_g 0.017.)"""
     samples, truth = synthetic_spin()
     assert truth[-1] == pytest.approx(9.5, abs=1e-6)
-    loc, imu = Localizer(CFG, 'double'), Localizer(CFG, 'imu')
+    loc, imu = Localizer(SPIN_CFG, 'double'), Localizer(SPIN_CFG, 'imu')
     fed = []
     slow_step = loc.filter.slow_step
 
@@ -259,7 +310,7 @@ def test_a_non_finite_wheel_sample_at_a_slow_step_does_not_break_the_speed():
 
 def test_a_non_finite_first_wheel_sample_does_not_lose_the_wheels_heading():
     samples, truth = synthetic_spin()
-    loc = Localizer(CFG, 'double')
+    loc = Localizer(SPIN_CFG, 'double')
     for s in _with_bad_wheels(samples, {0}):
         loc.step(s)
     # measured: 0 slow steps fused and the heading 0.25 rad off (the gyro's scale error)

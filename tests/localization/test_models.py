@@ -12,6 +12,7 @@ from robovac_localization.models import (
     KW,
     S_WIN,
     SG,
+    SW,
     TH,
     LocalizationConfig,
     LocalizationConfigError,
@@ -34,6 +35,8 @@ from robovac_localization.models import (
     wheel_velocity_noise,
     wrap,
     yaw_rate_measurement,
+    zero_rate_measurement,
+    zero_rate_noise,
 )
 from robovac_localization.wheel_odometry import (
     ImuDeadReckoning,
@@ -42,21 +45,23 @@ from robovac_localization.wheel_odometry import (
 )
 
 CFG = LocalizationConfig()
-HELD = [SG, KW]                 # the sensors' constants: no process noise
+HELD = [SG, KW, SW]             # the sensors' constants: no process noise
 FREE = [i for i in range(DIM_X) if i not in HELD]
 
 
-def _state(x=0.0, y=0.0, th=0.0, v=0.0, w=0.0, bg=0.0, sg=0.0, kw=0.0, s_win=0.0, d_w=0.0):
+def _state(x=0.0, y=0.0, th=0.0, v=0.0, w=0.0, bg=0.0, sg=0.0, kw=0.0, s_win=0.0, d_w=0.0,
+           sw=0.0):
     out = np.zeros(DIM_X)
-    out[[X, Y, TH, V, W, BG, SG, KW, S_WIN, D_W]] = [x, y, th, v, w, bg, sg, kw, s_win, d_w]
+    out[[X, Y, TH, V, W, BG, SG, KW, S_WIN, D_W, SW]] = [x, y, th, v, w, bg, sg, kw, s_win,
+                                                         d_w, sw]
     return out
 
 
 # ----------------------------------------------------------------------------- motion
 
 def test_state_layout():
-    assert DIM_X == 11
-    assert (X, Y, TH, V, W, BG, SG, KW, S_WIN, D_W, BA) == tuple(range(11))
+    assert DIM_X == 12
+    assert (X, Y, TH, V, W, BG, SG, KW, S_WIN, D_W, BA, SW) == tuple(range(12))
 
 
 def test_motion_matches_eqs_3_15_to_3_19_by_hand():
@@ -92,17 +97,25 @@ def test_motion_wraps_heading():
 
 
 def test_motion_accumulates_the_window_and_the_wheels_heading_error():
-    """s_win integrates v dt; d_w integrates k_w v dt (signed: reversing undoes it), not
-    the turn; the sensors' constants and the bias stay as they are."""
+    """s_win integrates v dt; d_w integrates k_w v dt (signed: reversing undoes it) and
+    s_w omega dt (the wheels' turn-scale error: a spin back undoes it too); the sensors'
+    constants and the bias stay as they are."""
     x = _state(th=0.3, v=0.5, w=0.4, bg=0.01, sg=0.02, kw=0.03, s_win=0.1, d_w=0.01)
     out = motion(x, 0.1)
     assert out[S_WIN] == pytest.approx(0.1 + 0.5 * 0.1)
     assert out[D_W] == pytest.approx(0.01 + 0.03 * 0.5 * 0.1)
-    assert np.array_equal(out[[BG, SG, KW]], x[[BG, SG, KW]])
+    assert np.array_equal(out[[BG, SG, KW, SW]], x[[BG, SG, KW, SW]])
     back = motion(_state(v=-0.5, kw=0.03, s_win=0.1, d_w=0.01), 0.1)
     assert back[S_WIN] == pytest.approx(0.05) and back[D_W] == pytest.approx(0.01 - 0.0015)
     spin = motion(_state(w=2.0, kw=0.03, d_w=0.01), 0.1)          # on the spot: no travel
     assert spin[S_WIN] == 0.0 and spin[D_W] == 0.01
+    # wheels that read 0.5 % short on turns: d_w gains s_w of every radian turned
+    spin = motion(_state(w=2.0, kw=0.03, sw=-0.005, d_w=0.01), 0.1)
+    assert spin[S_WIN] == 0.0 and spin[D_W] == pytest.approx(0.01 - 0.005 * 0.2)
+    back = motion(_state(w=-2.0, sw=-0.005, d_w=spin[D_W]), 0.1)
+    assert back[D_W] == pytest.approx(0.01)
+    both = motion(_state(v=0.5, w=0.4, kw=0.03, sw=0.01), 0.1)      # an arc: both add up
+    assert both[D_W] == pytest.approx((0.03 * 0.5 + 0.01 * 0.4) * 0.1)
     # over many steps: d_w = k_w * distance, s_win = distance
     x = _state(v=0.25, kw=0.02)
     for _ in range(80):
@@ -190,6 +203,7 @@ def test_initial_covariance_is_the_dock_and_the_priors_of_the_constants():
     assert np.array_equal(p, np.diag(np.diag(p)))
     assert p[BG, BG] == CFG.gyro_bias_init_std ** 2
     assert p[SG, SG] == CFG.gyro_scale_std ** 2 and p[KW, KW] == CFG.wheel_curvature_std ** 2
+    assert p[SW, SW] == CFG.wheel_turn_scale_std ** 2
     assert p[S_WIN, S_WIN] <= 1e-12 and p[D_W, D_W] <= 1e-12      # known at the dock
 
 
@@ -335,7 +349,9 @@ def test_default_config_is_the_seeds():
     ('wheel_radius_m', math.nan), ('gyro_noise_std', math.inf), ('accel_noise_std', -1.0),
     ('process_accel_std', 0.0), ('wheel_speed_noise_std', -0.02), ('alpha', 0.0),
     ('gyro_scale_std', 0.0), ('wheel_curvature_std', -0.05), ('wheel_slip_per_sqrt_m', math.nan),
-    ('wheel_turn_slip_per_sqrt_rad', math.inf),
+    ('wheel_turn_slip_per_sqrt_rad', math.inf), ('wheel_turn_scale_std', 0.0),
+    ('standstill_s', 0.0), ('standstill_yaw_rate_std', -0.001),
+    ('standstill_gyro_gate', -0.01), ('standstill_gyro_gate', math.inf),
     ('mahalanobis_gate', -1.0), ('mahalanobis_gate', math.nan),
     ('encoder_counts_per_rev', 0),
 ])
@@ -348,6 +364,15 @@ def test_config_rejects_bad_values_naming_the_field(field, value):
 def test_config_rejects_a_non_integer_rate_ratio(fast, slow):
     with pytest.raises(LocalizationConfigError, match=r'fast_rate_hz / slow_rate_hz'):
         LocalizationConfig(fast_rate_hz=fast, slow_rate_hz=slow)
+
+
+def test_zero_rate_measurement_is_omega_alone():
+    """Standing still measures omega = 0: not v (the accelerometer's offset standing
+    level is not its offset once the body rocks), not the bias (the gyro reads that)."""
+    assert np.array_equal(zero_rate_measurement(_state(v=0.3, w=0.02, bg=0.01)), [0.02])
+    assert zero_rate_noise(CFG).shape == (1, 1)
+    assert zero_rate_noise(CFG)[0, 0] == CFG.standstill_yaw_rate_std ** 2
+    assert LocalizationConfig(standstill_gyro_gate=0.0).standstill_gyro_gate == 0.0  # off
 
 
 def test_config_error_is_a_value_error_and_good_ratios_pass():

@@ -11,6 +11,10 @@ each fast update the carried points are moved by the affine map that takes their
 spread to the posterior covariance, so they keep the shape the nonlinear motion gave
 them while matching the posterior mean and covariance exactly. On a linear model
 that is the same as redrawing, so the result equals filterpy's own filter (tested).
+
+Standing still -- no encoder tick for standstill_s, and a gyro reading within
+standstill_gyro_gate of its bias -- the fast step adds a third, linear update: omega = 0
+(a zero angular-rate update), so the gyro's samples are samples of its bias.
 """
 from __future__ import annotations
 
@@ -25,11 +29,14 @@ from filterpy.kalman import (
 )
 
 from .models import (
+    BG,
     DIM_X,
     KW,
     SG,
+    SW,
     TH,
     LocalizationConfig,
+    W,
     fast_process_noise,
     initial_covariance,
     motion,
@@ -46,6 +53,8 @@ from .models import (
     wheel_velocity_noise,
     wrap,
     yaw_rate_measurement,
+    zero_rate_measurement,
+    zero_rate_noise,
 )
 
 
@@ -58,6 +67,7 @@ class FilterHealth:
     nan_dropped: int = 0          # measurements with NaN/Inf, not fused
     gated: int = 0                # innovations beyond the Mahalanobis gate
     resets: int = 0               # covariance lost positive definiteness
+    standstill_updates: int = 0   # zero angular-rate updates (standing still)
     last_reset: str = ''
     counts: dict = field(default_factory=dict)
 
@@ -87,14 +97,19 @@ def is_spd(p: np.ndarray) -> bool:
 
 
 def _sqrt(p: np.ndarray) -> np.ndarray:
-    return np.linalg.cholesky(0.5 * (p + p.T) + 1e-12 * np.eye(len(p)))
+    """Cholesky factor of p, with a jitter of 1e-12 only if p needs one to factor."""
+    p = 0.5 * (p + p.T)
+    try:
+        return np.linalg.cholesky(p)
+    except np.linalg.LinAlgError:
+        return np.linalg.cholesky(p + 1e-12 * np.eye(len(p)))
 
 
 class DoubleUkf:
     def __init__(self, config: LocalizationConfig, x0=None, p0=None, fx=motion,
                  fast_hx=yaw_rate_measurement, slow_hx=wheel_measurement,
                  fast_q=fast_process_noise, fast_r=None, slow_r=wheel_noise,
-                 restart=restart_window, consider=(SG, KW),
+                 restart=restart_window, consider=(SG, KW, SW),
                  slow_z_mean=wheel_measurement_mean, slow_residual=wheel_residual):
         self.config = config
         self.fast_dt = 1.0 / config.fast_rate_hz
@@ -120,7 +135,11 @@ class DoubleUkf:
         self.points = self.fast.points_fn.sigma_points(self.x, self.P)
 
     def _remap(self, prior_mean, prior_cov) -> None:
-        """Move the carried points from (prior_mean, prior_cov) onto (x, P)."""
+        """Move the carried points from (prior_mean, prior_cov) onto (x, P). The map is
+        exact only if the factor of prior_cov is: in a window's first fast step its
+        smallest eigenvalue is the restarted accumulator's 1e-12 (s_win - v dt - b_a dt^2
+        is still known that well), so a jitter of 1e-12 there once lost half of that
+        step's Q on b_a from the points (its variance came out 3x too small)."""
         m = _sqrt(self.P) @ np.linalg.inv(_sqrt(prior_cov))
         dev = self.points - prior_mean                   # residual_x, all points at once
         dev[:, TH] = wrap(dev[:, TH])
@@ -133,7 +152,8 @@ class DoubleUkf:
         consider, update): their gain rows are zeroed and P follows the Joseph form for
         that gain, so their cross-covariances stay right. The gyro alone cannot tell
         its scale from an unmodelled yaw acceleration: when it may, every turn's start
-        pumps s_g (the benchmark saw +9 %); only the wheels calibrate it."""
+        pumps s_g (the benchmark saw +9 %); only the wheels calibrate it (and their own
+        curvature and turn scale)."""
         k, s = f.K, f.S
         kc = k.copy()
         kc[list(self.consider)] = 0.0
@@ -156,9 +176,42 @@ class DoubleUkf:
         self._draw()
 
     # --- the two filters -------------------------------------------------------------------
-    def fast_step(self, dt: float, accel_x: float, gyro_z: float) -> bool:
+    def _quiet(self, gyro_z: float) -> bool:
+        """The gyro reads its bias, to within the gate: no turn the encoders missed."""
+        gate = self.config.standstill_gyro_gate
+        return gate > 0 and len(self.x) == DIM_X and math.isfinite(gyro_z) and \
+            abs(gyro_z - self.x[BG]) <= gate
+
+    def _zero_rate(self) -> None:
+        """The zero angular-rate update (the yaw half of a zero-velocity update): standing
+        still, omega is zero, so the gyro reads its bias alone. The wheels' heading says
+        so only to a tick (2.7 deg), far too coarse to see a bias of 0.003 rad/s in the
+        half second before a run starts -- and that bias is what tells the wheels'
+        curvature from the bias once driving straight, where both turn the heading at a
+        constant rate. Linear, so the plain Kalman update (Joseph form) is exact; the
+        carried points follow it as they follow the gyro's."""
+        r = zero_rate_noise(self.config)
+        prior = (self.x.copy(), self.P.copy())
+        h = np.zeros((1, len(self.x)))
+        h[0, W] = 1.0                                   # zero_rate_measurement's Jacobian
+        k = self.P @ h.T @ np.linalg.inv(h @ self.P @ h.T + r)
+        a = np.eye(len(self.x)) - k @ h
+        self.x = state_add(self.x, k @ (0.0 - zero_rate_measurement(self.x)))
+        p = a @ self.P @ a.T + k @ r @ k.T
+        self.P = 0.5 * (p + p.T)
+        try:
+            self._remap(*prior)
+        except np.linalg.LinAlgError:
+            if is_spd(self.P):
+                self._draw()
+        self.health.standstill_updates += 1
+        self._commit('zero angular-rate update')
+
+    def fast_step(self, dt: float, accel_x: float, gyro_z: float, still: bool = False) -> bool:
         """One fast step: carry the points dt forward with the accelerometer (eq 3.21),
-        correct with the gyro (eq 3.22). Returns True if the gyro was fused."""
+        correct with the gyro (eq 3.22) and, if the wheels say the robot stands
+        ``still`` and the gyro agrees, with omega = 0. Returns True if the gyro was
+        fused."""
         if not (math.isfinite(dt) and dt > 0):
             self.health.nan_dropped += 1
             return False
@@ -166,6 +219,7 @@ class DoubleUkf:
             self.health.nan_dropped += 1
             accel_x = 0.0
         self.health.fast_steps += 1
+        standstill = still and self._quiet(gyro_z)    # the bias before this update
         self.points = np.array([self.fx(p, dt, accel_x) for p in self.points])
         f = self.fast
         mean, spread = unscented_transform(self.points, f.Wm, f.Wc, None, state_mean,
@@ -199,6 +253,8 @@ class DoubleUkf:
             if is_spd(self.P):
                 self._draw()          # else _commit resets and redraws
         self._commit('fast filter')
+        if standstill and fused:
+            self._zero_rate()
         return fused
 
     def slow_step(self, v_wheel: float, heading_wheel: float, dt: float | None = None) -> bool:

@@ -75,6 +75,7 @@ class Localizer:
         self.latest_wheels = None
         self.first_wheels = None       # (t, left, right): the wheels' heading is 0 here
         self.bad_wheels = 0            # wheel samples with NaN/Inf angles, dropped
+        self.last_tick_t = None        # when either wheel's angle last changed
 
     @property
     def estimate(self) -> np.ndarray:
@@ -93,6 +94,8 @@ class Localizer:
             self.bad_wheels += 1            # a NaN angle must not anchor a window or heading
             sample = Sample(sample.t, sample.imu, None)
         if sample.wheels is not None:
+            if self.latest_wheels is None or sample.wheels != self.latest_wheels[1:]:
+                self.last_tick_t = sample.t
             self.latest_wheels = (sample.t, *sample.wheels)
             if self.first_wheels is None:
                 self.first_wheels = self.latest_wheels
@@ -116,7 +119,9 @@ class Localizer:
         if self.kind == 'imu':
             self.filter.step(dt, accel_x, gyro_z)
             return True
-        self.filter.fast_step(dt, accel_x, gyro_z) if self.kind == 'double' else \
+        if self.kind == 'double':
+            self.filter.fast_step(dt, accel_x, gyro_z, self._still(sample.t))
+        else:
             self.filter.step(dt, accel_x, gyro_z)
         self.fast_count += 1
         # The slow step waits for wheels stamped with this very IMU sample, so that the
@@ -128,6 +133,12 @@ class Localizer:
             v, _, dt = self._wheel_velocity()
             self.filter.slow_step(v, self._wheel_heading(), dt)
         return True
+
+    def _still(self, t: float) -> bool:
+        """Neither wheel has ticked for standstill_s, and the wheels are up to date
+        (stamped this very sample: a lost message must not look like standing still)."""
+        return self.latest_wheels is not None and self.latest_wheels[0] == t and \
+            t - self.last_tick_t >= self.config.standstill_s - 1e-9
 
     def _wheel_velocity(self):
         """[v, omega, dt] from the encoders since the last slow step (eq 3.59)."""

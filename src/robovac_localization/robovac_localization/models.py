@@ -1,9 +1,10 @@
 """Process and measurement models of the seed's double UKF (section 3.2.1).
 
-State x = [x, y, theta, v, omega, b_g, s_g, k_w, s_win, d_w, b_a] in the odom frame
-(REP-103): the seed's five states, four errors of the sensors that the two filters
+State x = [x, y, theta, v, omega, b_g, s_g, k_w, s_win, d_w, b_a, s_w] in the odom
+frame (REP-103): the seed's five states, five errors of the sensors that the two filters
 can calibrate against each other, because each one is measured better by the other
-sensor, and two states of the wheels' measurement:
+sensor (one of them, s_w, only relative to s_g), and two states of the wheels'
+measurement:
 
 * b_g, the gyro's bias. The start-up calibration removes the turn-on bias, but the
   bias keeps walking (a bias-blind filter's heading drifted by tens of degrees in
@@ -14,6 +15,14 @@ sensor, and two states of the wheels' measurement:
 * k_w, the wheels' curvature error (rad/m): unequal wheel radii make straight wheel
   odometry curve, by 0.01-0.05 rad per metre in the benchmark's runs. The wheels
   read omega + k_w v; driving straight with a calibrated gyro makes it observable.
+* s_w, the wheels' turn-scale error: the wheels read omega (1 + s_w) + k_w v. Both
+  come from the radii: unequal ones curve (k_w = (r_l - r_r) / (r l)), a mean radius
+  off by e turns short by e (s_w = -e, 0.35 % rms for radii good to 0.5 %). In the
+  benchmark's runs the wheels' heading error is k_w s + s_w * (signed turn) to within
+  the tick quantization (1.1 deg rms; no slip at all), and over a 10-minute loop
+  (120 rad of turning, one way) s_w alone is 30 deg. Turns only compare it with the
+  gyro's scale: s_g - s_w is observable, the split between them comes from the two
+  priors, so the absolute heading over many turns one way is only as good as those.
 * b_a, the accelerometer's forward offset. Once the robot has moved, its body rocks
   onto a caster and gravity leaks into the forward axis by about 0.5 m/s^2 (the
   start-up calibration saw it level); the wheels' speed makes it observable. It walks
@@ -27,7 +36,9 @@ sensor, and two states of the wheels' measurement:
   accumulate, it stays within a tick (about 1 degree). Its error grows only with the
   curvature error k_w and with slip, so the slow filter measures theta + d_w with the
   quantization's small noise instead of a yaw rate with 0.16 rad/s of it; standing
-  still, d_w does not change, so the wheels pin the gyro's bias.
+  still, d_w does not change, so the wheels pin the gyro's bias -- slowly, to a tick;
+  standing still also means omega = 0, which the zero angular-rate update fuses
+  (double_ukf.py) so that the gyro reads its bias itself.
 
 Everything here is pure numpy: the filters in double_ukf.py hand these functions to
 filterpy.
@@ -39,8 +50,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-X, Y, TH, V, W, BG, SG, KW, S_WIN, D_W, BA = range(11)
-DIM_X = 11
+X, Y, TH, V, W, BG, SG, KW, S_WIN, D_W, BA, SW = range(12)
+DIM_X = 12
 
 
 class LocalizationConfigError(ValueError):
@@ -69,12 +80,19 @@ class LocalizationConfig:
     wheel_speed_noise_std: float = 0.02  # m/s per wheel, beyond the tick quantization
     gyro_bias_walk: float = 5e-4        # rad/s/sqrt(s): how fast the gyro bias wanders
     gyro_bias_init_std: float = 0.005   # rad/s: bias left after the start-up calibration
-    gyro_scale_std: float = 0.02        # fraction: prior of the gyro's scale error
-    wheel_curvature_std: float = 0.05   # rad/m: prior of the wheels' curvature error
+    gyro_scale_std: float = 0.01        # fraction: prior of the gyro's scale error (~1 %)
+    wheel_curvature_std: float = 0.03   # rad/m: prior of the wheels' curvature error (radii
+                                        # good to 0.5 % each: sqrt(2) 0.005 / l)
     wheel_slip_per_sqrt_m: float = 0.005        # rad/sqrt(m): wheel heading error per travel
     wheel_turn_slip_per_sqrt_rad: float = 0.02  # rad/sqrt(rad): ... per turn
+    wheel_turn_scale_std: float = 0.005  # fraction: prior of the wheels' turn-scale error
+                                        # (mean radius 0.35 %, the track's contact width)
     accel_bias_init_std: float = 0.3    # m/s^2: the forward axis's offset once moving
     accel_bias_walk: float = 0.1        # m/s^2/sqrt(s): how fast it changes (the body rocks)
+    standstill_s: float = 0.25          # s without a tick on either wheel: standing still ...
+    standstill_gyro_gate: float = 0.03  # rad/s: ... if the gyro reads this close to its bias
+                                        # (0: no zero angular-rate update)
+    standstill_yaw_rate_std: float = 0.001  # rad/s: how still the body is standing still
     mahalanobis_gate: float = 0.0       # reject innovations beyond this (0: off)
     alpha: float = 1.0                  # Merwe scaled sigma points (lambda = 0: no
                                         # negative centre weight, which broke P at 0.1)
@@ -87,12 +105,15 @@ class LocalizationConfig:
                      'process_yaw_accel_std', 'process_pose_std', 'wheel_speed_noise_std',
                      'gyro_bias_walk', 'gyro_bias_init_std', 'gyro_scale_std',
                      'wheel_curvature_std', 'wheel_slip_per_sqrt_m',
-                     'wheel_turn_slip_per_sqrt_rad', 'accel_bias_init_std',
-                     'accel_bias_walk', 'alpha')
+                     'wheel_turn_slip_per_sqrt_rad', 'wheel_turn_scale_std', 'accel_bias_init_std',
+                     'accel_bias_walk', 'standstill_s', 'standstill_yaw_rate_std', 'alpha')
         for name in positives:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise LocalizationConfigError(f'{name} must be finite and > 0, got {value!r}')
+        if self.standstill_gyro_gate < 0 or not math.isfinite(self.standstill_gyro_gate):
+            raise LocalizationConfigError('standstill_gyro_gate must be >= 0 (0 disables '
+                                          f'it), got {self.standstill_gyro_gate}')
         if self.mahalanobis_gate < 0 or not math.isfinite(self.mahalanobis_gate):
             raise LocalizationConfigError(
                 f'mahalanobis_gate must be >= 0 (0 disables it), got {self.mahalanobis_gate}')
@@ -121,7 +142,8 @@ def wrap(angle):
 def motion(x: np.ndarray, dt: float, accel_x: float = 0.0) -> np.ndarray:
     """Eqs 3.14-3.19: constant v and omega over dt; the fast filter advances v by the
     measured forward acceleration (eq 3.21's v + a_x dt, moved into the process). The
-    window accumulators integrate the same v and omega."""
+    window accumulators integrate the same v and omega: s_win the travel, d_w the
+    wheels' heading error (k_w per metre, s_w per radian)."""
     heading = x[TH] + x[W] * dt
     out = np.array(x, dtype=float, copy=True)
     out[V] = x[V] + (accel_x - x[BA]) * dt
@@ -129,7 +151,7 @@ def motion(x: np.ndarray, dt: float, accel_x: float = 0.0) -> np.ndarray:
     out[Y] = x[Y] + x[V] * dt * math.sin(heading)
     out[TH] = wrap(heading)
     out[S_WIN] = x[S_WIN] + x[V] * dt
-    out[D_W] = x[D_W] + x[KW] * x[V] * dt
+    out[D_W] = x[D_W] + (x[KW] * x[V] + x[SW] * x[W]) * dt
     return out
 
 
@@ -196,16 +218,16 @@ def state_add(x: np.ndarray, dx: np.ndarray) -> np.ndarray:
 
 def initial_covariance(config: LocalizationConfig) -> np.ndarray:
     """Docked at the odom origin, standing still, with the calibration's residual bias
-    and the datasheet spread of the two scale errors."""
+    and the datasheet spread of the scale errors and the wheels' curvature."""
     return np.diag([1e-6, 1e-6, 1e-6, 1e-4, 1e-4, config.gyro_bias_init_std ** 2,
                     config.gyro_scale_std ** 2, config.wheel_curvature_std ** 2, 1e-12, 1e-12,
-                    config.accel_bias_init_std ** 2])
+                    config.accel_bias_init_std ** 2, config.wheel_turn_scale_std ** 2])
 
 
 def process_noise(config: LocalizationConfig, dt: float, x=None) -> np.ndarray:
     """Q for one step of dt: white acceleration on v and omega (random walk), a small
-    floor on the pose for slip, the gyro bias's random walk. The two scale errors are
-    constants (no process noise: their variance only shrinks)."""
+    floor on the pose for slip, the gyro bias's random walk. The scale errors and the
+    curvature are constants (no process noise: their variance only shrinks)."""
     q = np.zeros((DIM_X, DIM_X))
     q[BG, BG] = config.gyro_bias_walk ** 2 * dt
     q[X, X] = q[Y, Y] = q[S_WIN, S_WIN] = config.process_pose_std ** 2
@@ -223,6 +245,19 @@ def process_noise(config: LocalizationConfig, dt: float, x=None) -> np.ndarray:
 def yaw_rate_measurement(x: np.ndarray) -> np.ndarray:
     """Eq 3.22: the gyro measures omega, scaled by 1 + s_g and offset by its bias."""
     return np.array([(1.0 + x[SG]) * x[W] + x[BG]])
+
+
+def zero_rate_measurement(x: np.ndarray) -> np.ndarray:
+    """What standing still measures: omega (zero). Only the yaw rate, not v: the gyro's
+    bias is what a standstill can teach, and a zero speed would teach the accelerometer
+    the offset of a body standing level, not the one it has once rocked onto a caster
+    (b_a), and stay claimed for the first few cm of a start that ticks no encoder yet."""
+    return np.array([x[W]])
+
+
+def zero_rate_noise(config: LocalizationConfig) -> np.ndarray:
+    """R of the zero angular-rate update."""
+    return np.array([[config.standstill_yaw_rate_std ** 2]])
 
 
 def fast_process_noise(config: LocalizationConfig, dt: float, x=None) -> np.ndarray:

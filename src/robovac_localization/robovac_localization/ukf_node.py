@@ -103,7 +103,8 @@ class UkfNode(Node):
         status.message = health.last_reset or ('dropped bad input' if trouble else 'ok')
         values = {'fast_steps': health.fast_steps, 'slow_steps': health.slow_steps,
                   'nan_dropped': health.nan_dropped, 'gated': health.gated,
-                  'resets': health.resets, 'out_of_order': self.out_of_order,
+                  'resets': health.resets, 'standstill_updates': health.standstill_updates,
+                  'out_of_order': self.out_of_order,
                   'stale_samples': self.sync.stale, 'bad_messages': self.bad_messages}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])

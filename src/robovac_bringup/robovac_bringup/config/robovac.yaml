@@ -48,12 +48,16 @@ ukf:
     wheel_speed_noise_std: 0.02   # m/s
     gyro_bias_walk: 0.0005        # rad/s/sqrt(s): the bias state's random walk
     gyro_bias_init_std: 0.005     # rad/s left after the start-up calibration
-    gyro_scale_std: 0.02          # prior of the gyro's scale error (fraction)
-    wheel_curvature_std: 0.05     # rad/m: prior of the wheels' curvature error
+    gyro_scale_std: 0.01          # prior of the gyro's scale error (fraction, ~1 %)
+    wheel_curvature_std: 0.03     # rad/m: prior of the wheels' curvature error
+    wheel_turn_scale_std: 0.005   # prior of the wheels' turn-scale error (fraction)
     wheel_slip_per_sqrt_m: 0.005  # rad/sqrt(m): wheel heading error growth per travel
     wheel_turn_slip_per_sqrt_rad: 0.02   # rad/sqrt(rad): ... per turn
     accel_bias_init_std: 0.3      # m/s^2: the accelerometer's forward offset once moving
     accel_bias_walk: 0.1          # m/s^2/sqrt(s): it changes as the body rocks on its casters
+    standstill_s: 0.25            # s without an encoder tick: standing still ...
+    standstill_gyro_gate: 0.03    # rad/s: ... if the gyro reads its bias to this (0: off)
+    standstill_yaw_rate_std: 0.001   # rad/s: the zero angular-rate update's noise
     mahalanobis_gate: 0.0         # 0: off
 
 occupancy_grid:
