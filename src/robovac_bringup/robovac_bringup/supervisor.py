@@ -19,6 +19,10 @@ PR_SET_PDEATHSIG = 1
 
 
 def _die_with_parent() -> None:  # pragma: no cover - runs in the child
+    # A bringup started as a background job of a script inherits SIGINT ignored, and
+    # so would every node: stop() would then wait out SIGINT and fall back to SIGTERM.
+    # Each node gets the default back, so Python's KeyboardInterrupt shuts it down.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
     try:
         ctypes.CDLL('libc.so.6', use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     except OSError:
