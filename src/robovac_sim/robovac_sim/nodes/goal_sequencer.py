@@ -28,6 +28,7 @@ from std_msgs.msg import String
 from ..ros_params import Param, declare_parameters, positive
 from .conversions import stamp_s, time_msg, yaw_of
 from .lockstep_driver import run_driver
+from .mission_state import MissionState
 from .qos import LATCHED, RELIABLE
 
 PARAMS = [
@@ -86,7 +87,7 @@ class GoalSequencer(Node):
             self.out.mkdir(parents=True, exist_ok=True)
             (self.out / 'goals.jsonl').write_text('')
         self.goal_pub = self.create_publisher(PoseStamped, '/goal_pose', 10)
-        self.state_pub = self.create_publisher(String, '/robovac/state', LATCHED)
+        self.mission_state = MissionState(self)
         self.create_subscription(Odometry, '/sim/ground_truth', self._on_truth, RELIABLE)
         self.create_subscription(Imu, '/imu/data', self._on_imu, qos_profile_sensor_data)
         self.create_subscription(Odometry, '/odometry/filtered', self._on_estimate, 10)
@@ -101,13 +102,7 @@ class GoalSequencer(Node):
         self.next_t = None              # when to send the next goal
         self.outcome = None             # (state, fields) that ended the current goal
         self.record = None
-        self.state = None
-        self._set_state('CALIBRATING')
-
-    def _set_state(self, state: str) -> None:
-        if state != self.state:
-            self.state = state
-            self.state_pub.publish(String(data=state))
+        self.mission_state.set('CALIBRATING')
 
     def _on_imu(self, _msg) -> None:
         self.calibrated = True
@@ -142,11 +137,11 @@ class GoalSequencer(Node):
         self.truth = (t, p.position.x, p.position.y, yaw_of(p.orientation))
         if self.origin is None:
             self.origin = self.truth[1:]
-        if not self.calibrated or self.state == 'DONE':
+        if not self.calibrated or self.mission_state.state == 'DONE':
             return
         if self.next_t is None:
             self.next_t = t + self.p['settle_s']
-            self._set_state('CLEANING')
+            self.mission_state.set('CLEANING')
         if self.record is not None:
             timed_out = t - self.sent_t > self.p['goal_timeout_s']
             if self.outcome is not None or timed_out:
@@ -159,7 +154,7 @@ class GoalSequencer(Node):
     def _send_next(self, t: float) -> None:
         self.index += 1
         if self.index >= len(self.goals):
-            self._set_state('DONE')
+            self.mission_state.set('DONE')
             return
         if self.goal_pub.get_subscription_count() == 0:
             self.index -= 1           # the planner is not listening yet: try next tick

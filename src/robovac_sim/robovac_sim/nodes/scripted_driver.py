@@ -10,18 +10,18 @@ Program lines: ``wait S`` | ``duty L R S`` | ``goto X Y`` | ``turn YAW`` |
 """
 from __future__ import annotations
 
-
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu
-from std_msgs.msg import Bool, Float64MultiArray, String
+from std_msgs.msg import Bool, Float64MultiArray
 
 from ..ros_params import Param, declare_parameters
 from ..scripted_program import ProgramError, ScriptedProgram, parse_program
 from .conversions import yaw_of
 from .lockstep_driver import run_driver
-from .qos import LATCHED, RELIABLE
+from .mission_state import MissionState
+from .qos import RELIABLE
 
 PARAMS = [
     Param('program', ['wait 1.0'], 'the commands to play, one per line', kind=list),
@@ -41,19 +41,13 @@ class ScriptedDriver(Node):
             raise SystemExit(f'scripted_driver: parameter program: {err}') from None
         self.duty_pub = self.create_publisher(Float64MultiArray, '/wheel_duty', RELIABLE)
         self.vacuum_pub = self.create_publisher(Bool, '/vacuum', RELIABLE)
-        self.state_pub = self.create_publisher(String, '/robovac/state', LATCHED)
+        self.mission_state = MissionState(self)
         # Answer each tick on its ground truth (published just before /clock), so the
         # command always uses the pose of the same tick: runs repeat exactly.
         self.create_subscription(Odometry, '/sim/ground_truth', self._on_truth, RELIABLE)
         self.create_subscription(Imu, '/imu/data', self._on_imu, qos_profile_sensor_data)
         self.calibrated = not self.p['wait_for_calibration']
-        self.state = None
-        self._set_state('CALIBRATING')
-
-    def _set_state(self, state: str) -> None:
-        if state != self.state:
-            self.state = state
-            self.state_pub.publish(String(data=state))
+        self.mission_state.set('CALIBRATING')
 
     def _on_imu(self, _msg) -> None:
         self.calibrated = True
@@ -67,7 +61,7 @@ class ScriptedDriver(Node):
             cmd = self.program.command(t, pose)
             left, right = cmd.duty
             self.vacuum_pub.publish(Bool(data=cmd.vacuum))
-            self._set_state('DONE' if cmd.done else 'CLEANING')
+            self.mission_state.set('DONE' if cmd.done else 'CLEANING')
         self.duty_pub.publish(Float64MultiArray(data=[float(left), float(right)]))
 
 
