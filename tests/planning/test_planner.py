@@ -157,30 +157,59 @@ def test_start_in_the_inflated_zone_snaps_within_bound_else_start_blocked():
     assert u.path is EMPTY_PATH and p.state == UNREACHABLE
 
 
-def test_goal_in_an_obstacle_snaps_within_goal_snap_else_goal_blocked():
+def test_goal_too_close_to_an_obstacle_snaps_within_goal_snap_else_goal_blocked():
     occ = room()
     occ[28:32, 58:62] = OCCUPIED            # a 20 cm box at (2.9..3.1, 1.4..1.6)
-    p, u = ready(occ, pose=(2.2, 1.5, 0.0), goal=(3.0, 1.5))
-    # the box grown by 0.185 m leaves nothing within 0.2 m of its centre
-    assert u.status == 'UNREACHABLE goal=3.000,1.500 reason=goal_blocked'
-    p, u = ready(occ, goal=(3.0, 1.5), config=PlannerConfig(goal_snap_m=0.4))
+    # 0.12 m north of the box's edge: not in the box but in its inflated zone, so
+    # the goal moves off the box
+    p, u = ready(occ, goal=(3.0, 1.72))
     assert check_status(u.status) == 'PLANNED'
     end = u.path[-1, :2]
-    assert 0 < p.last_result.goal_snap_m == pytest.approx(math.dist(end, (3.0, 1.5)))
-    assert p.last_result.goal_snap_m <= 0.4
+    assert 0 < p.last_result.goal_snap_m == pytest.approx(math.dist(end, (3.0, 1.72)))
+    assert p.last_result.goal_snap_m <= 0.2
+    assert end[1] > 1.72                    # away from the box, not around or through it
     assert 'goal cell impassable' in u.message
     # the goal as received stays in the status line
-    assert u.status.startswith('PLANNED goal=3.000,1.500 ')
+    assert u.status.startswith('PLANNED goal=3.000,1.720 ')
+    # farther off than goal_snap_m from any passable cell: blocked
+    _p, u = ready(occ, pose=(2.2, 1.5, 0.0), goal=(3.0, 1.68),
+                  config=PlannerConfig(goal_snap_m=0.04))
+    assert u.status == 'UNREACHABLE goal=3.000,1.680 reason=goal_blocked'
 
 
-def test_goal_snap_prefers_a_cell_the_robot_can_reach():
+def test_goal_inside_an_obstacle_is_blocked_however_far_the_snap_reaches():
+    occ = room()
+    occ[28:32, 58:62] = OCCUPIED            # a 20 cm box at (2.9..3.1, 1.4..1.6)
+    for goal_snap_m in (0.2, 0.4, 1.0):
+        _p, u = ready(occ, pose=(2.2, 1.5, 0.0), goal=(3.0, 1.5),
+                      config=PlannerConfig(goal_snap_m=goal_snap_m))
+        assert u.status == 'UNREACHABLE goal=3.000,1.500 reason=goal_blocked'
+    # a pillar mapped only on its rim (a sonar never sees inside): the unknown centre
+    # is not moved out through the rim to the floor beside it (bench-motion's tb3
+    # pillar goal was "reached" that way)
+    occ = room()
+    yy, xx = np.mgrid[0:occ.shape[0], 0:occ.shape[1]]
+    r = np.hypot((xx + 0.5) * 0.05 - 3.0, (yy + 0.5) * 0.05 - 1.5)
+    occ[r < 0.2] = UNKNOWN
+    occ[(r >= 0.12) & (r < 0.2)] = OCCUPIED
+    _p, u = ready(occ, pose=(2.2, 1.5, 0.0), goal=(3.02, 1.5),
+                  config=PlannerConfig(goal_snap_m=0.4))
+    assert u.status == 'UNREACHABLE goal=3.020,1.500 reason=goal_blocked'
+
+
+def test_goal_snap_prefers_a_cell_the_robot_can_reach_never_through_a_wall():
     occ = room()
     occ[:, 39:41] = OCCUPIED                # a closed wall at x 1.95..2.05
     cfg = PlannerConfig(goal_snap_m=0.4)
-    # just right of the wall's centre: the nearest passable cell is on the far side
-    _, u = ready(occ, pose=(0.6, 1.5, 0.0), goal=(2.03, 1.5), config=cfg)
+    # just off the wall on the robot's side: snapped onto the robot's side
+    _, u = ready(occ, pose=(0.6, 1.5, 0.0), goal=(1.88, 1.5), config=cfg)
     assert check_status(u.status) == 'PLANNED'
-    assert u.path[-1, 0] < 2.0              # snapped to the robot's side
+    assert u.path[-1, 0] < 1.88
+    # just off the wall on the far side: the robot's side is nearer than goal_snap_m
+    # but behind the wall, so the goal stays on its own side, in the other room
+    _p, u = ready(occ, pose=(0.6, 1.5, 0.0), goal=(2.12, 1.5),
+                  config=PlannerConfig(goal_snap_m=0.4, max_probes=0))
+    assert u.status == 'UNREACHABLE goal=2.120,1.500 reason=no_path'
     # a passable goal in the other room is simply unreachable (without probing)
     _p, u = ready(occ, pose=(0.6, 1.5, 0.0), goal=(3.0, 1.5),
                   config=PlannerConfig(goal_snap_m=0.4, max_probes=0))
@@ -360,13 +389,13 @@ def test_controller_reports():
 def test_goal_reached_matches_the_snapped_end_of_the_path():
     occ = room()
     occ[28:32, 58:62] = OCCUPIED
-    p, u = ready(occ, goal=(3.0, 1.5), config=PlannerConfig(goal_snap_m=0.4))
+    p, u = ready(occ, goal=(3.0, 1.72))
     end = u.path[-1]
-    p.on_controller_status('GOAL_REACHED goal=3.000,1.500', 1.0)     # not the path's end
+    p.on_controller_status('GOAL_REACHED goal=3.000,1.720', 1.0)     # not the path's end
     assert p.state == PLANNED
     p.on_controller_status(f'GOAL_REACHED goal={end[0]:.3f},{end[1]:.3f}', 1.0)
     assert p.state == SUCCEEDED
-    assert p.step(1.0).status == 'SUCCEEDED goal=3.000,1.500'
+    assert p.step(1.0).status == 'SUCCEEDED goal=3.000,1.720'
 
 
 def test_waiting_for_map_and_pose_then_planning():

@@ -31,8 +31,9 @@ Planning (``plan``):
    within ``start_snap_m``; the path then begins at the robot and goes there first.
    Beyond: ``start_blocked``. A goal cell that is impassable (occupied or inflated)
    moves to the nearest passable cell within ``goal_snap_m``, preferring cells the
-   robot can reach; none: ``goal_blocked``. A passable goal cell: the path ends at the
-   goal point itself.
+   robot can reach and never through an occupied cell (a goal inside a pillar is not
+   moved out through its rim); none: ``goal_blocked``. A passable goal cell: the path
+   ends at the goal point itself.
 5. ``astar.plan`` (coarse-to-fine, seed eqs 3.70-3.71), then
    ``path_smoothing.smooth_path`` (line of sight, never across a dearer cell) and
    ``densify`` to waypoints at most ``waypoint_spacing_m`` apart, each oriented along
@@ -900,12 +901,20 @@ class GoalPlanner:
                 occ[sl][disc] = OCCUPIED
 
     def _snap_goal(self, cspace, labels, goal, cell, component):
-        """Nearest passable cell to the goal point within goal_snap_m, preferring the
-        start's region; None if there is none."""
+        """Nearest passable cell to the goal point within goal_snap_m that a straight
+        line from the goal reaches without crossing an occupied cell, preferring the
+        start's region; None if there is none.
+
+        The line test is what tells "too close to a wall" (the goal moves off it) from
+        "inside an obstacle": a goal in a pillar, a sofa or a wall's own cells is
+        blocked, not moved through the obstacle's rim to the floor beside it."""
         r = self.config.goal_snap_m
         geo = cspace.geometry
         res = geo.resolution
         h, w = cspace.shape
+        occupied = cspace.clearance_m <= 0.0
+        if occupied[cell]:
+            return None
         n = math.ceil(r / res) + 1
         y0, y1 = max(cell[0] - n, 0), min(cell[0] + n + 1, h)
         x0, x1 = max(cell[1] - n, 0), min(cell[1] + n + 1, w)
@@ -914,13 +923,15 @@ class GoalPlanner:
                      geo.origin_y + (yy + 0.5) * res - goal[1])
         ok = cspace.passable[y0:y1, x0:x1] & (d <= r + 1e-9)
         reachable = ok & (labels[y0:y1, x0:x1] == component)
-        if reachable.any():
-            ok = reachable
-        if not ok.any():
-            return None
-        k = np.argmin(np.where(ok, d, np.inf))
-        iy, ix = np.unravel_index(k, d.shape)
-        return int(iy + y0), int(ix + x0)
+        for candidates in (reachable, ok):
+            for k in np.argsort(np.where(candidates, d, np.inf), axis=None):
+                iy, ix = np.unravel_index(k, d.shape)
+                if not candidates[iy, ix]:
+                    break
+                snapped = int(iy + y0), int(ix + x0)
+                if not any(occupied[c] for c in segment_cells(cell, snapped)):
+                    return snapped
+        return None
 
     def _cells_ahead(self, geo: GridGeometry, robot) -> list[tuple[int, int]]:
         """The cells the rest of the path crosses, from the robot's position on."""
