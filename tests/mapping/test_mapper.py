@@ -86,3 +86,58 @@ def test_occupancy_grid_message_round_trip():
     assert np.array_equal(conversions.occupancy_grid_values(msg), values)
     assert conversions.sensor_name('sonar_left', 'sonar_') == 'left'
     assert conversions.sensor_name('base_link', 'sonar_') == ''
+
+
+def _wall_along_x(m, y_wall=0.0, x0=0.6, x1=2.6, readings=4):
+    """Map a wall along y = y_wall by looking at it head-on from 0.45 m, at every 5 cm."""
+    for x in np.arange(x0, x1, 0.05):
+        for _ in range(readings):
+            m.on_sonar('center', 0.45 - 0.15, (float(x), y_wall - 0.45, math.pi / 2))
+
+
+def _still_beside_the_wall(m, readings):
+    """A sonar 0.2 m beside the wall, looking along it: the grazing pulse is mirrored
+    away and only the far wall answers, at 3 m, every time."""
+    for _ in range(readings):
+        m.on_sonar('center', 3.0, (0.0, -0.2, 0.0))
+
+
+def test_a_still_sonar_looking_along_a_wall_does_not_erase_it():
+    """Readings of a sonar that has not moved repeat the same error (a grazing wall
+    mirrors every ping alike): the k-th weighs 1/k, so standing 20 s beside a wall
+    keeps it, where independent readings cleared it."""
+    wall = [(x, 0.0) for x in np.arange(1.2, 2.55, 0.1)]
+    kept = OccupancyMapper()
+    _wall_along_x(kept)
+    assert all(_at(kept, kept.occupancy(), x, y) == OCCUPIED for x, y in wall)
+    repeats = kept.counts['sonar_repeats']
+    _still_beside_the_wall(kept, 200)                      # 20 s at 10 Hz
+    occ = kept.occupancy()
+    assert all(_at(kept, occ, x, y) == OCCUPIED for x, y in wall)
+    assert kept.counts['sonar_repeats'] - repeats == 199
+    # each reading counted in full (the plain eq 3.46): the wall is gone
+    plain = OccupancyMapper(MapperConfig(repeat_range_m=0.0))
+    _wall_along_x(plain)
+    _still_beside_the_wall(plain, 200)
+    occ = plain.occupancy()
+    assert sum(_at(plain, occ, x, y) == OCCUPIED for x, y in wall) <= len(wall) // 2
+
+
+def test_a_still_sonar_still_opens_a_gap_and_a_moving_one_is_no_repeat():
+    m = OccupancyMapper()
+    # a "gap" filled by phantom arcs seen from afar: occupied on the axis at 1.0 m
+    for _ in range(6):
+        m.on_sonar('center', 1.0 - 0.15, (0.0, 0.0, 0.0))
+    assert _at(m, m.occupancy(), 1.0, 0.0) == OCCUPIED
+    # then, standing 0.5 m before it, the sonar reads through it (2.5 m): it opens
+    for _ in range(30):
+        m.on_sonar('center', 2.5, (0.35, 0.0, 0.0))
+    assert 0 <= _at(m, m.occupancy(), 1.0, 0.0) <= 25
+    # a new range, a new place or a turn is a new reading: full weight again
+    m = OccupancyMapper()
+    m.on_sonar('center', 1.0, (0.0, 0.0, 0.0))
+    m.on_sonar('center', 1.0, (0.0, 0.0, 0.0))
+    m.on_sonar('center', 1.5, (0.0, 0.0, 0.0))             # the range changed
+    m.on_sonar('center', 1.5, (0.05, 0.0, 0.0))            # moved 5 cm
+    m.on_sonar('center', 1.5, (0.05, 0.0, 0.1))            # turned
+    assert m.counts['sonar_repeats'] == 1

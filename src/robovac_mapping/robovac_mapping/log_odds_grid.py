@@ -188,14 +188,18 @@ class LogOddsGrid:
 
     # ------------------------------------------------------------------ updates
 
-    def integrate_sonar(self, sensor_pose, z: float, model: SonarInverseModel):
-        """Eq 3.46 for one reading over the cone's bounding box only.
+    def integrate_sonar(self, sensor_pose, z: float, model: SonarInverseModel,
+                        weight: float = 1.0):
+        """Eq 3.46 for one reading over the cone's bounding box only, its log-odds
+        scaled by ``weight`` in (0, 1] (a repeated reading, see mapper.py).
 
         Returns the (row, col) slices of the window updated (indices of the grid as it
         is after the call), or None if the reading carried no information.
         """
         if not isinstance(model, SonarInverseModel):
             raise MappingError(f'model must be a SonarInverseModel, got {type(model).__name__}')
+        if not (isinstance(weight, (int, float)) and 0.0 < weight <= 1.0):
+            raise MappingError(f'weight must be in (0, 1], got {weight!r}')
         if model.config.prior_prob != self.config.prior_prob:
             raise MappingError(f'the sonar model prior_prob {model.config.prior_prob} differs '
                                f'from the grid prior_prob {self.config.prior_prob}')
@@ -208,6 +212,8 @@ class LogOddsGrid:
         uses_map = model.config.consensus or model.config.shadow_prob > 0.0
         prob = expit(window) if uses_map else None
         inc = model.increments(self._centres(rows, cols), sensor_pose, z, prob) - self.l0
+        if weight != 1.0:
+            inc *= weight
         inc[self._drop[rows, cols]] = 0.0                  # drops are sticky
         touched = inc != 0.0
         window += inc

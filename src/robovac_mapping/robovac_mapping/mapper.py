@@ -7,6 +7,16 @@ poses, no SLAM). A sonar reading is placed with the mount of its sensor; a cliff
 reading longer than ``drop_threshold_m`` on ``cliff_confirm_readings`` readings in a
 row marks the floor ahead of that wheel as a drop (a single reading may be the IR
 sensor's dropout, which the simulator models as the real ones have it).
+
+Repeated readings: eq 3.46 adds each reading's log-odds as if its error were
+independent of the last one's. From a sonar that has not moved, it is not: a wall met
+at a grazing angle mirrors the pulse away on every ping alike, so a robot standing
+still 20 s beside a wall (a pause, a hold in front of a passage) used to clear the
+wall reading by reading. The k-th reading of a sonar from within ``repeat_distance_m``
+and ``repeat_angle_rad`` of the pose of its first one, with a range within
+``repeat_range_m`` of it, weighs 1/k: what a still sensor says grows like log k, so a
+gap seen from close range still opens (ten readings weigh 2.9 first readings) and a
+wall takes minutes instead of seconds to erode.
 """
 from __future__ import annotations
 
@@ -41,11 +51,16 @@ class MapperConfig:
     drop_radius_m: float = 0.05         # marked around the sensor's footprint
     brush_width_m: float = 0.24
     brush_depth_m: float = 0.04
+    repeat_distance_m: float = 0.01     # a sonar this close to where it was ...
+    repeat_angle_rad: float = 0.02      # ... and turned less than this ...
+    repeat_range_m: float = 0.08        # ... reading a range this close: a repeat, 1/k
+    #                                     (0: every reading weighs 1)
     grid: GridConfig = field(default_factory=GridConfig)
     sonar: SonarModelConfig = field(default_factory=SonarModelConfig)
 
     def __post_init__(self):
-        for name in ('drop_threshold_m', 'drop_radius_m', 'brush_width_m', 'brush_depth_m'):
+        for name in ('drop_threshold_m', 'drop_radius_m', 'brush_width_m', 'brush_depth_m',
+                     'repeat_distance_m', 'repeat_angle_rad', 'repeat_range_m'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise MappingError(f'{name} must be finite and >= 0, got {value!r}')
@@ -78,7 +93,9 @@ class OccupancyMapper:
         self.coverage = CoverageMap(self.grid)
         self._cliff_run = {name: 0 for name in self.config.cliff_mounts}
         self._last_pose = None
-        self.counts = {'sonar': 0, 'sonar_ignored': 0, 'drops': 0, 'bad_pose': 0}
+        self._repeats = {}                  # sonar -> (pose, range, k) of its first reading
+        self.counts = {'sonar': 0, 'sonar_ignored': 0, 'drops': 0, 'bad_pose': 0,
+                       'sonar_repeats': 0}
 
     def on_pose(self, pose, vacuum_on: bool) -> None:
         """A new pose estimate; the brush sweeps from the last one while the vacuum runs."""
@@ -96,9 +113,31 @@ class OccupancyMapper:
         if mount is None or not all(math.isfinite(v) for v in pose) or math.isnan(range_m):
             self.counts['sonar_ignored'] += 1
             return False
-        self.grid.integrate_sonar(compose(pose, mount), float(range_m), self.model)
+        sensor = compose(pose, mount)
+        weight = self._repeat_weight(name, sensor, float(range_m))
+        self.grid.integrate_sonar(sensor, float(range_m), self.model, weight)
         self.counts['sonar'] += 1
         return True
+
+    def _repeat_weight(self, name: str, sensor, z: float) -> float:
+        """1/k for the k-th reading of a still sonar reading the same range (module
+        docstring), 1 for a reading from a new place or of a new range."""
+        c = self.config
+        if c.repeat_range_m <= 0.0:
+            return 1.0
+        last = self._repeats.get(name)
+        if last is not None:
+            (x, y, yaw), z0, k = last
+            same_range = (z == z0) or (math.isfinite(z) and math.isfinite(z0)
+                                       and abs(z - z0) <= c.repeat_range_m)
+            turned = abs(math.remainder(sensor[2] - yaw, math.tau))
+            if same_range and math.hypot(sensor[0] - x, sensor[1] - y) <= c.repeat_distance_m \
+                    and turned <= c.repeat_angle_rad:
+                self._repeats[name] = (last[0], z0, k + 1)
+                self.counts['sonar_repeats'] += 1
+                return 1.0 / (k + 1)
+        self._repeats[name] = (tuple(sensor), z, 1)
+        return 1.0
 
     def on_cliff(self, name: str, range_m: float, pose) -> bool:
         """True when this reading confirmed a drop and marked it."""
