@@ -556,3 +556,63 @@ def test_the_turn_is_kept_when_the_forward_motion_is_held():
     assert abs(v) < 0.01                               # held ...
     assert w > 0.1                                     # ... but turning
     assert any(r.startswith('predict:') for r in loop.out.reasons)
+
+
+def standstills(loop, min_s):
+    """(start, end) of every stretch of at least min_s with both wheels stopped."""
+    out, since = [], None
+    for k, o in enumerate(loop.log):
+        still = 'pause:standstill' in o.reasons or o.cmd == (0.0, 0.0)
+        t = 10.0 + (k + 1) * DT
+        if still and since is None:
+            since = t
+        elif not still and since is not None:
+            if t - since >= min_s:
+                out.append((since, t))
+            since = None
+    return out
+
+
+def test_it_pauses_to_stand_still_every_so_often_and_still_reaches_the_goal():
+    """The gyro bias is pinned only standing still (UKF's zero-rate update): moving
+    longer than standstill_every_s, the controller holds still for standstill_pause_s
+    with the wheels stopped, without winding up the PID, then goes on."""
+    path = [(0.0, 0.0), (3.0, 0.0), (3.0, 1.5), (0.0, 1.5), (0.0, 0.3)]
+    loop = Loop()
+    loop.ctrl.set_path(path)
+    out = loop.run(60.0, until=lambda o: o.state == REACHED)
+    assert out.state == REACHED
+    assert math.hypot(loop.plant.x - 0.0, loop.plant.y - 0.3) < 0.05
+    held = [o for o in loop.log if 'pause:standstill' in o.reasons]
+    assert held and all(o.cmd == (0.0, 0.0) and o.duty == (0.0, 0.0) for o in held)
+    assert loop.ctrl.pauses >= 2
+    motion = loop.ctrl.config.motion
+    # the wheels really stopped for the pause's length, and no stretch of motion
+    # between standstills lasted much over 1.5 x standstill_every_s
+    stops = standstills(loop, motion.standstill_pause_s)
+    assert len(stops) >= loop.ctrl.pauses
+    ends = [10.0] + [b for _a, b in stops]
+    starts = [a for a, _b in stops] + [loop.t]
+    assert max(s - e for e, s in zip(ends, starts)) <= 1.5 * motion.standstill_every_s + 1.0
+    # switched off: the same path with no pause, and sooner
+    off = Loop(MotionController(MotionControllerConfig(
+        motion=MotionConfig(standstill_every_s=0.0))))
+    off.ctrl.set_path(path)
+    out = off.run(60.0, until=lambda o: o.state == REACHED)
+    assert out.state == REACHED and off.ctrl.pauses == 0
+    assert not any('pause:standstill' in o.reasons for o in off.log)
+    assert off.t < loop.t
+
+
+def test_a_pause_ends_even_if_the_wheels_never_read_stopped():
+    # an encoder that always reads a creep: the pause gives up after 3 x its length
+    loop = Loop(MotionController(MotionControllerConfig(
+        motion=MotionConfig(standstill_every_s=2.0))))
+    loop.ctrl.set_path([(0.0, 0.0), (6.0, 0.0)])
+    for _ in range(400):
+        loop.t = round(loop.t + DT, 9)
+        loop.feed_sensors()
+        p = loop.plant
+        out = loop.ctrl.step(loop.t, p.pose, (p.wl + 0.01, p.wr + 0.01), p.w)
+        p.step(out.duty)
+    assert loop.ctrl.pauses >= 2 and loop.plant.x > 1.0

@@ -143,12 +143,18 @@ class MotionConfig:
     nominal_period_s: float = 0.05     # dt of the first cycle, and of a cycle whose
                                        # stamp is not newer than the last
     max_dt_s: float = 0.25             # longer gaps are clamped (a paused clock)
+    standstill_every_s: float = 8.0    # moving this long without standing still: pause
+                                       # (0: never), see MotionController
+    standstill_pause_s: float = 1.0    # ... for this long with the wheels stopped
+    standstill_speed_m_s: float = 0.005  # a wheel slower than this is stopped
 
     def __post_init__(self):
         for name in ('cmd_vel_timeout_s', 'pose_timeout_s', 'blocked_timeout_s',
                      'blocked_speed_m_s', 'backoff_speed_m_s', 'backoff_distance_m',
-                     'backoff_timeout_s', 'replan_timeout_s', 'nominal_period_s', 'max_dt_s'):
+                     'backoff_timeout_s', 'replan_timeout_s', 'nominal_period_s', 'max_dt_s',
+                     'standstill_pause_s', 'standstill_speed_m_s'):
             _check(f'motion.{name}', getattr(self, name))
+        _check('motion.standstill_every_s', self.standstill_every_s, strict=False)
         _check('motion.max_collisions', self.max_collisions, int, 1, strict=False)
         if self.max_dt_s < self.nominal_period_s:
             raise PlanningConfigError('motion.max_dt_s must be >= motion.nominal_period_s')
@@ -343,7 +349,19 @@ def _as_float(value) -> float:
 
 
 class MotionController:
-    """The per-cycle pipeline and the follow / back-off / wait state machine."""
+    """The per-cycle pipeline and the follow / back-off / wait state machine.
+
+    Standstill pauses: the gyro's bias walks (5e-4 rad/s/sqrt(s) on an MPU9250, a few
+    mrad/s a minute), and what pins it is standing still, where the UKF's zero
+    angular-rate update fuses omega = 0 (localization/double_ukf.py). Driving to a
+    goal, the robot may stand still for only a few seconds in minutes: in
+    bench-motion's passage run it stood still 12 s of 146, and an unlearned bias of
+    -0.004 rad/s turned the heading 27 degrees, half a metre at the goal. So, like a
+    pedestrian INS's zero-velocity updates, the controller stops for
+    ``standstill_pause_s`` once it has moved ``standstill_every_s`` without standing
+    still (any standstill counts: a hold, a goal, a back-off's end), preferably as a
+    turn on the spot begins, where the stop costs least.
+"""
 
     def __init__(self, config: MotionControllerConfig = MotionControllerConfig()):
         if not isinstance(config, MotionControllerConfig):
@@ -375,6 +393,12 @@ class MotionController:
         self._backoff = None                # (start time, start pose or None)
         self._pending_path = None
         self._waiting_since = None
+        self._still_since = None            # wheels measured stopped since
+        self._last_still = None             # end of the last standstill of pause_s
+        self._pausing = False
+        self._pause_started = None
+        self._last_request = (0.0, 0.0)
+        self.pauses = 0
 
     # --- inputs ---------------------------------------------------------------------------
     def set_path(self, waypoints) -> None:
@@ -472,14 +496,20 @@ class MotionController:
             request, source = self._backoff_request(now, pose if pose_ok else None)
         if self.mode == WAITING_REPLAN and now - self._waiting_since > m.replan_timeout_s:
             self._fail('no_replan')
+        self._track_standstill(now, left, right)
         if self.mode == FOLLOWING:
-            if pose_ok:
+            if pose_ok and self._pause_due(now):
+                # the PID is not stepped: its integrals must not wind up while held
+                source = 'pid'
+                reasons.append('pause:standstill')
+            elif pose_ok:
                 c = self.position.update(pose, dt)
                 if c.reached:
                     self.mode = REACHED
                     self._reset_motion_state()
                 else:
                     request, source = (c.v, c.omega), 'pid'
+                    self._last_request = request
             else:
                 source = 'pid'
         own = request if source in ('pid', 'backoff') else None
@@ -520,6 +550,46 @@ class MotionController:
         return out
 
     # --- pieces ---------------------------------------------------------------------------
+    def _track_standstill(self, now: float, left: float, right: float) -> None:
+        """Note when the wheels have stood still for standstill_pause_s."""
+        m = self.config.motion
+        still = (math.isfinite(left) and math.isfinite(right)
+                 and max(abs(left), abs(right)) < m.standstill_speed_m_s)
+        if not still:
+            self._still_since = None
+            return
+        if self._still_since is None:
+            self._still_since = now
+        if now - self._still_since >= m.standstill_pause_s:
+            self._last_still = now
+            if self._pausing:
+                self._pausing = False
+                self.position.reset_derivatives()
+
+    def _pause_due(self, now: float) -> bool:
+        """Hold still now? Once due, as a turn on the spot begins (the PID's last
+        request: |v| small, omega not); half a period later at any time."""
+        m = self.config.motion
+        if self._pausing:
+            if now - self._pause_started < 3.0 * m.standstill_pause_s:
+                return True
+            self._pausing = False           # wheels that never read stopped (NaN speeds)
+            self._last_still = now
+            return False
+        if m.standstill_every_s <= 0.0:
+            return False
+        if self._last_still is None:
+            self._last_still = now          # the first cycle of following
+            return False
+        overdue = now - self._last_still - m.standstill_every_s
+        v, w = self._last_request
+        spot_turn = abs(v) < 0.02 and abs(w) > 0.2
+        if overdue >= 0.5 * m.standstill_every_s or (overdue >= 0.0 and spot_turn):
+            self._pausing, self._pause_started = True, now
+            self.pauses += 1
+            return True
+        return False
+
     def _predict(self, pose, v: float, w: float) -> float:
         p = self.config.predict
         return predict_footprint_collision(pose, v, w, self.cspace, p.horizon_s, p.rate_hz,

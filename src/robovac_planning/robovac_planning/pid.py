@@ -228,6 +228,12 @@ class PositionController:
         self.distance_pid.reset()
         self.heading_pid.reset()
 
+    def reset_derivatives(self) -> None:
+        """After a pause in which update was not called: the error's change over the
+        pause is no rate."""
+        self.distance_pid.reset_derivative()
+        self.heading_pid.reset_derivative()
+
     def stop(self) -> None:
         """Drop the path (the command becomes zero)."""
         self._path = np.zeros((0, 2))

@@ -99,6 +99,9 @@ occupancy_grid:
       drop_radius_m: 0.05
       brush_width_m: 0.24
       brush_depth_m: 0.04
+      repeat_distance_m: 0.01     # a sonar this close to where it was, turned less than
+      repeat_angle_rad: 0.02      # this, reading a range within repeat_range_m of its
+      repeat_range_m: 0.08        # first: the k-th such reading weighs 1/k (0: off)
     mounts:                       # base_link, m and rad (robovac_sim.robot_geometry)
       sonar_left: {x: 0.114907, y: 0.096418, yaw: 0.698132}
       sonar_center: {x: 0.15, y: 0.0, yaw: 0.0}
@@ -157,6 +160,10 @@ pid_controller:
       replan_timeout_s: 5.0       # no new /plan this long after backing off: FAILED
       nominal_period_s: 0.05      # dt of a cycle whose stamp is not newer than the last
       max_dt_s: 0.25              # longer gaps are clamped
+      standstill_every_s: 8.0     # moving this long without standing still: pause, so
+                                  # the UKF's zero-rate update pins the gyro bias (0: off)
+      standstill_pause_s: 1.0     # ... this long with both wheels stopped
+      standstill_speed_m_s: 0.005 # a wheel slower than this is stopped
     position:                     # pid.PositionControlConfig, eqs 3.64-3.69
       distance: {kp: 3.0, ki: 0.1, kd: 0.0, integral_window_s: 1.0}
       heading: {kp: 2.5, ki: 0.5, kd: 0.1, integral_window_s: 1.0}
