@@ -452,8 +452,10 @@ def test_non_finite_measurements_are_not_fused(bad):
 
 
 def test_mahalanobis_gate_rejects_a_100_sigma_gyro_outlier():
-    gated = DoubleUkf(LocalizationConfig(mahalanobis_gate=5.0))
-    open_ = DoubleUkf(LocalizationConfig(mahalanobis_gate=0.0))
+    # the heading-slip rule off: it would re-anchor the 1 rad wheel slip below before
+    # the gate saw it (test_wheels_that_slip_round_are_re_anchored_not_followed)
+    gated = DoubleUkf(LocalizationConfig(mahalanobis_gate=5.0, heading_slip_gate=0.0))
+    open_ = DoubleUkf(LocalizationConfig(mahalanobis_gate=0.0, heading_slip_gate=0.0))
     for ukf in (gated, open_):
         _warm(ukf)
         ukf.fast_step(FAST_DT, 0.0, 0.1)
@@ -815,3 +817,40 @@ def test_no_zero_rate_update_while_the_gyro_sees_a_turn_the_encoders_missed():
     off = DoubleUkf(LocalizationConfig(standstill_gyro_gate=0.0))      # 0 switches it off
     _stand(off, 1.0, 0.01)
     assert off.health.standstill_updates == 0
+
+
+def _pushed_round(ukf, start, wheel_turn_rad, seconds, seed=0):
+    """Standing against a wall, the wheels spin round while the body does not turn (the
+    gyro reads 0): the wheels' heading sweeps from start by wheel_turn_rad."""
+    rng = np.random.default_rng(seed)
+    n = round(seconds / FAST_DT)
+    for k in range(1, n + 1):
+        ukf.fast_step(FAST_DT, rng.normal(0.0, CFG.accel_noise_std),
+                      rng.normal(0.0, CFG.gyro_noise_std), False)
+        if k % K == 0:
+            ukf.slow_step(0.0, float(wrap(start + wheel_turn_rad * k / n)))
+
+
+def test_wheels_that_slip_round_are_re_anchored_not_followed():
+    """Gyrodometry (Borenstein and Feng): when the wheels' heading runs away from the
+    gyro's by more than heading_slip_gate sigma in a window, the wheels slipped; their
+    heading error d_w takes the innovation, so theta and the gyro bias stay with the
+    gyro. In bench-motion's passage run a body pushed round at a jamb (wheels -3 deg,
+    body +22 deg in 1.5 s) turned the estimate 6 deg and the bias by +0.005 rad/s.
+    A slip slower than a tick's quantization allows (the gate is ~0.1 rad per 0.25 s
+    window) is fused like any reading."""
+    gated, plain = DoubleUkf(CFG), DoubleUkf(LocalizationConfig(heading_slip_gate=0.0))
+    for ukf in (gated, plain):
+        _pushed_round(ukf, 0.0, 0.0, 2.0)
+    assert gated.health.heading_slips == 0
+    th0, bg0 = gated.x[TH], gated.x[BG]
+    for ukf in (gated, plain):
+        _pushed_round(ukf, 0.0, 0.4, 0.5)
+        _pushed_round(ukf, 0.4, 0.0, 2.0)                     # and stands still again
+    assert gated.health.heading_slips >= 1 and plain.health.heading_slips == 0
+    assert abs(wrap(gated.x[TH] - th0)) < 0.03
+    assert abs(gated.x[BG] - bg0) < 0.002
+    assert abs(wrap(plain.x[TH] - th0)) > 0.1                  # dragged after the wheels
+    assert is_spd(gated.P) and gated.health.resets == 0
+    # the wheels' heading holds from its new offset: theta + d_w is the wheels' 0.4
+    assert abs(wrap(gated.x[TH] + gated.x[D_W] - 0.4)) < 0.05

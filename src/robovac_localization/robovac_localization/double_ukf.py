@@ -30,6 +30,7 @@ from filterpy.kalman import (
 
 from .models import (
     BG,
+    D_W,
     DIM_X,
     KW,
     SG,
@@ -68,6 +69,7 @@ class FilterHealth:
     gated: int = 0                # innovations beyond the Mahalanobis gate
     resets: int = 0               # covariance lost positive definiteness
     standstill_updates: int = 0   # zero angular-rate updates (standing still)
+    heading_slips: int = 0        # wheel headings re-anchored after a slip
     last_reset: str = ''
     counts: dict = field(default_factory=dict)
 
@@ -160,6 +162,16 @@ class DoubleUkf:
         x = state_add(prior[0], kc @ f.y)
         p = prior[1] - kc @ s @ k.T - k @ s @ kc.T + kc @ s @ kc.T
         return x, p
+
+    def _heading_slip(self, ukf: UnscentedKalmanFilter) -> float:
+        """The wheel heading's innovation if it lies beyond heading_slip_gate standard
+        deviations of its own (the gyro's heading, carried by theta, disagrees with the
+        wheels': Borenstein's "gyrodometry" rule), else 0."""
+        gate = self.config.heading_slip_gate
+        y = float(ukf.y[1])
+        if gate <= 0 or not math.isfinite(y):
+            return 0.0
+        return y if abs(y) > gate * math.sqrt(float(ukf.S[1, 1])) else 0.0
 
     def _gate(self, ukf: UnscentedKalmanFilter) -> bool:
         gate = self.config.mahalanobis_gate
@@ -266,10 +278,23 @@ class DoubleUkf:
         if measured:
             self.health.slow_steps += 1
             s = self.slow
+            z, r = np.array([v_wheel, heading_wheel]), self.slow_r(self.config, dt)
             s.sigmas_f = self.points
             s.x, s.P = self.x.copy(), self.P.copy()
-            s.update(np.array([v_wheel, heading_wheel]), R=self.slow_r(self.config, dt), dt=dt,
-                     lead_s=0.5 * self.fast_dt)
+            s.update(z, R=r, dt=dt, lead_s=0.5 * self.fast_dt)
+            slip = self._heading_slip(s)
+            if slip:
+                # The wheels turned by more than the body could have (pushed round at a
+                # wall, spinning on the spot): re-anchor their heading error d_w by the
+                # innovation and fuse again, instead of dragging theta and b_g after it.
+                self.health.heading_slips += 1
+                points = self.points.copy()
+                points[:, D_W] += slip
+                s.sigmas_f = points
+                s.x, s.P = self.x.copy(), self.P.copy()
+                s.x[D_W] += slip
+                s.P[D_W, D_W] += slip ** 2
+                s.update(z, R=r, dt=dt, lead_s=0.5 * self.fast_dt)
             if self._gate(s):
                 self.health.gated += 1
             else:

@@ -94,6 +94,8 @@ class LocalizationConfig:
                                         # (0: no zero angular-rate update)
     standstill_yaw_rate_std: float = 0.001  # rad/s: how still the body is standing still
     mahalanobis_gate: float = 0.0       # reject innovations beyond this (0: off)
+    heading_slip_gate: float = 4.0      # wheel heading innovation beyond this many sigma:
+                                        # the wheels slipped, re-anchor d_w (0: off)
     alpha: float = 1.0                  # Merwe scaled sigma points (lambda = 0: no
                                         # negative centre weight, which broke P at 0.1)
     beta: float = 2.0
@@ -114,6 +116,9 @@ class LocalizationConfig:
         if self.standstill_gyro_gate < 0 or not math.isfinite(self.standstill_gyro_gate):
             raise LocalizationConfigError('standstill_gyro_gate must be >= 0 (0 disables '
                                           f'it), got {self.standstill_gyro_gate}')
+        if self.heading_slip_gate < 0 or not math.isfinite(self.heading_slip_gate):
+            raise LocalizationConfigError('heading_slip_gate must be >= 0 (0 disables it), '
+                                          f'got {self.heading_slip_gate}')
         if self.mahalanobis_gate < 0 or not math.isfinite(self.mahalanobis_gate):
             raise LocalizationConfigError(
                 f'mahalanobis_gate must be >= 0 (0 disables it), got {self.mahalanobis_gate}')

@@ -104,6 +104,7 @@ class UkfNode(Node):
         values = {'fast_steps': health.fast_steps, 'slow_steps': health.slow_steps,
                   'nan_dropped': health.nan_dropped, 'gated': health.gated,
                   'resets': health.resets, 'standstill_updates': health.standstill_updates,
+                  'heading_slips': health.heading_slips,
                   'out_of_order': self.out_of_order,
                   'stale_samples': self.sync.stale, 'bad_messages': self.bad_messages}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]

@@ -59,6 +59,8 @@ ukf:
     standstill_gyro_gate: 0.03    # rad/s: ... if the gyro reads its bias to this (0: off)
     standstill_yaw_rate_std: 0.001   # rad/s: the zero angular-rate update's noise
     mahalanobis_gate: 0.0         # 0: off
+    heading_slip_gate: 4.0        # wheel heading innovation beyond this many sigma: the
+                                  # wheels slipped, re-anchor their heading (0: off)
 
 occupancy_grid:
   ros__parameters:
