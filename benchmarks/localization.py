@@ -25,6 +25,7 @@ import json
 import math
 import sys
 import timeit
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +44,7 @@ from lockstep_runs import (
     to_odom,
     write_results,
 )
+from robovac_localization.conversions import mag_sample
 from robovac_localization.double_ukf import DoubleUkf, FastOnlyUkf, SlowOnlyUkf
 from robovac_localization.localizer import ESTIMATORS, Localizer, Sample
 from robovac_localization.models import LocalizationConfig
@@ -144,12 +146,15 @@ def build_missions(quick: bool) -> list[Mission]:
 
 
 def read_samples(bag: Path) -> list[Sample]:
-    """The bag's /imu/data and /joint_states, grouped by header stamp (1 ms), in order."""
-    imu, wheels = {}, {}
-    for topic, _, msg in bag_messages(bag, ('/imu/data', '/joint_states')):
+    """The bag's /imu/data, /imu/mag and /joint_states, grouped by header stamp (1 ms),
+    in order (a magnetometer reading rides with the IMU sample of its stamp)."""
+    imu, wheels, mag = {}, {}, {}
+    for topic, _, msg in bag_messages(bag, ('/imu/data', '/imu/mag', '/joint_states')):
         key = round(msg.header.stamp.sec * 1000 + msg.header.stamp.nanosec / 1e6)
         if topic == '/imu/data':
             imu[key] = (float(msg.linear_acceleration.x), float(msg.angular_velocity.z))
+        elif topic == '/imu/mag':
+            mag[key] = mag_sample(msg)
         else:
             names = list(msg.name)
             try:
@@ -158,7 +163,8 @@ def read_samples(bag: Path) -> list[Sample]:
             except (ValueError, IndexError):
                 continue
             wheels[key] = (float(left), float(right))
-    return [Sample(k / 1000.0, imu.get(k), wheels.get(k)) for k in sorted(set(imu) | set(wheels))]
+    return [Sample(k / 1000.0, imu.get(k), wheels.get(k), mag.get(k) if k in imu else None)
+            for k in sorted(set(imu) | set(wheels))]
 
 
 def replay(samples: list[Sample], estimator: str) -> tuple[np.ndarray, str | None, dict]:
@@ -257,6 +263,11 @@ def step_cost(iterations: int = 2000) -> dict:
     times = {
         'double_fast_step_us': per_call_us(
             lambda: DoubleUkf(config), lambda f, a, g: f.fast_step(dt_fast, a, g), imu),
+        # the worst case: a magnetometer reading fused at every fast step (the filter
+        # fuses it only turning on the spot)
+        'double_fast_step_mag_us': per_call_us(
+            lambda: DoubleUkf(replace(config, mag_max_speed_m_s=0.0)),
+            lambda f, a, g: f.fast_step(dt_fast, a, g, False, (13.0 + a, 2.0 - a)), imu),
         'double_slow_step_us': per_call_us(
             lambda: DoubleUkf(config), lambda f, v, w: f.slow_step(v, w, dt_slow), wheels),
         'filterpy_fast_predict_update_us': per_call_us(
@@ -338,7 +349,8 @@ def print_summary(s: dict, cost: dict) -> None:
           f'>= {s["min_driven_centre_clearance_m"]:.3f} m from every hazard once off the dock')
     print(f'\nper-step cost ({cost["iterations"]} iterations): '
           f'DoubleUkf.fast_step {cost["double_fast_step_us"]:.0f} us vs filterpy predict+update '
-          f'{cost["filterpy_fast_predict_update_us"]:.0f} us (x{cost["fast_ratio"]:.2f}); '
+          f'{cost["filterpy_fast_predict_update_us"]:.0f} us (x{cost["fast_ratio"]:.2f}), '
+          f'{cost["double_fast_step_mag_us"]:.0f} us with a magnetometer reading; '
           f'slow_step {cost["double_slow_step_us"]:.0f} us vs '
           f'{cost["filterpy_slow_predict_update_us"]:.0f} us (x{cost["slow_ratio"]:.2f}); '
           f'{cost["double_cpu_fraction_at_rate"] * 100:.2f} % of a core at 20/4 Hz')

@@ -29,6 +29,8 @@ from robovac_localization.models import (
     BG,
     D_W,
     DIM_X,
+    FX,
+    HX,
     KW,
     S_WIN,
     SG,
@@ -54,6 +56,7 @@ from robovac_localization.models import (
 )
 
 CFG = LocalizationConfig()
+NO_MAG = LocalizationConfig(use_magnetometer=False)
 FAST_DT = 1.0 / CFG.fast_rate_hz
 SLOW_DT = 1.0 / CFG.slow_rate_hz
 K = CFG.fast_steps_per_slow
@@ -233,8 +236,10 @@ def test_double_ukf_is_close_to_but_not_the_same_as_filterpy_on_the_nonlinear_mo
     the plain update here (nothing held) and both restart the wheels' window."""
     x0 = np.zeros(DIM_X)
     x0[TH], x0[V], x0[W] = 0.3, 0.2, 0.6
-    p0 = np.diag([1e-4, 1e-4, 1e-3, 1e-2, 1e-2, 2.5e-5, 4e-4, 2.5e-3, 1e-12, 1e-8, 1e-4, 2.5e-5])
-    ukf = DoubleUkf(CFG, x0=x0, p0=p0, consider=())
+    p0 = np.diag([1e-4, 1e-4, 1e-3, 1e-2, 1e-2, 2.5e-5, 4e-4, 2.5e-3, 1e-12, 1e-8, 1e-4, 2.5e-5,
+                  225.0, 225.0, 100.0, 100.0])
+    # no magnetometer in filterpy's reference: its four states stay inert on both
+    ukf = DoubleUkf(NO_MAG, x0=x0, p0=p0, consider=())
     ref = _filterpy_ukf(motion, yaw_rate_measurement, x0, p0, None,
                         np.array([[CFG.gyro_noise_std ** 2]]))
     max_pos, max_th, max_cal, max_any, max_p = 0.0, 0.0, 0.0, 0.0, 0.0
@@ -329,7 +334,7 @@ def test_heading_mean_and_residual_wrap_across_pi():
     x = np.zeros(DIM_X)
     x[TH], x[V] = math.pi - 0.001, 0.1
     s = pts.sigma_points(x, np.diag([1e-4, 1e-4, 1e-2, 1e-4, 1e-4, 1e-6, 4e-4, 2.5e-3,
-                                     1e-12, 1e-8, 0.01, 2.5e-5]))
+                                     1e-12, 1e-8, 0.01, 2.5e-5, 225.0, 225.0, 100.0, 100.0]))
     assert np.any(s[:, TH] < 0) and np.all(np.abs(s[:, TH]) <= math.pi)
     assert state_mean(s, pts.Wm)[TH] == pytest.approx(math.pi - 0.001, abs=1e-9)
     assert abs(np.dot(pts.Wm, s[:, TH]) - (math.pi - 0.001)) > 0.1   # a plain mean fails
@@ -518,7 +523,8 @@ def test_covariance_stays_symmetric_positive_definite_over_10k_random_steps():
 
 
 def _bad_matrix():
-    p = np.diag([1e-4, 1e-4, 1e-4, 1e-2, -1e-2, 1e-6, 4e-4, 2.5e-3, 1e-12, 1e-8, 0.01, 2.5e-5])
+    p = np.diag([1e-4, 1e-4, 1e-4, 1e-2, -1e-2, 1e-6, 4e-4, 2.5e-3, 1e-12, 1e-8, 0.01, 2.5e-5,
+                 225.0, 225.0, 100.0, 100.0])
     assert np.linalg.eigvalsh(p)[0] < 0
     return p
 
@@ -854,3 +860,66 @@ def test_wheels_that_slip_round_are_re_anchored_not_followed():
     assert is_spd(gated.P) and gated.health.resets == 0
     # the wheels' heading holds from its new offset: theta + d_w is the wheels' 0.4
     assert abs(wrap(gated.x[TH] + gated.x[D_W] - 0.4)) < 0.05
+
+
+# ----------------------------------------------------------------------------- magnetometer
+
+def _spot_turns(ukf, seconds, gyro_scale=0.02, wheel_scale=-0.003, seed=0):
+    """Turns on the spot, 1.5 rad at 1 rad/s then 1 s still, with a gyro 2 % and the
+    wheels -0.3 % off in scale, and a magnetometer in a field F = (13, 0) uT with a
+    hard iron of (5, -4) uT and 0.6 uT of noise. Returns the true heading."""
+    rng = np.random.default_rng(seed)
+    field, iron = np.array([13.0, 0.0]), np.array([5.0, -4.0])
+    th = 0.0
+    for k in range(1, round(seconds / FAST_DT) + 1):
+        w = 1.0 if (k * FAST_DT) % 2.5 < 1.5 else 0.0
+        th += w * FAST_DT
+        c, s = math.cos(th), math.sin(th)
+        mag = np.array([c * field[0] + s * field[1], -s * field[0] + c * field[1]]) + iron
+        ukf.fast_step(FAST_DT, rng.normal(0.0, CFG.accel_noise_std),
+                      (1.0 + gyro_scale) * w + rng.normal(0.0, 0.005), w == 0.0,
+                      mag + rng.normal(0.0, 0.6, 2))
+        if k % K == 0:
+            ukf.slow_step(0.0, float(wrap(th * (1.0 + wheel_scale))))
+    return th
+
+
+def test_turns_on_the_spot_with_the_magnetometer_calibrate_the_gyro_scale():
+    """The wheels see only s_g - s_w; turning on the spot, where the field F stands
+    still, the magnetometer measures the turn itself (models.py), so s_g comes out
+    absolutely: over 5 seeds, after a minute of turns 0.021-0.023 against the true
+    0.02 (the wheels and the priors alone: 0.027-0.032) and the heading 3-4 degrees
+    off instead of 17-26."""
+    mag, plain = DoubleUkf(CFG), DoubleUkf(NO_MAG)
+    th = _spot_turns(mag, 60.0)
+    _spot_turns(plain, 60.0)
+    assert mag.health.mag_updates == 1200 and mag.health.mag_gated == 0
+    assert plain.health.mag_updates == 0
+    assert abs(mag.x[SG] - 0.02) < 0.004, mag.x[SG]
+    assert abs(plain.x[SG] - 0.02) > 0.006, plain.x[SG]
+    assert abs(wrap(mag.x[TH] - th)) < math.radians(6.0)
+    assert abs(wrap(plain.x[TH] - th)) > math.radians(12.0)
+    # the field and the hard iron are found on the way
+    assert mag.x[FX] == pytest.approx(13.0, abs=0.5) and mag.x[HX] == pytest.approx(5.0, abs=0.5)
+    assert is_spd(mag.P) and mag.health.resets == 0
+
+
+def test_a_magnetic_disturbance_is_gated_and_a_nan_reading_dropped():
+    ukf = DoubleUkf(CFG)
+    _spot_turns(ukf, 9.0)                                   # ends standing still
+    twin = copy.deepcopy(ukf)
+    gated, dropped = ukf.health.mag_gated, ukf.health.nan_dropped
+    th = ukf.x[TH]
+    far = np.array([math.cos(th) * 13.0 + 5.0 + 30.0, -math.sin(th) * 13.0 - 4.0])
+    ukf.fast_step(FAST_DT, 0.0, 0.0, True, far)              # a radiator: 30 uT off
+    twin.fast_step(FAST_DT, 0.0, 0.0, True, None)
+    assert ukf.health.mag_gated == gated + 1
+    assert np.allclose(ukf.x, twin.x, atol=1e-12)          # as if there were no reading
+    ukf.fast_step(FAST_DT, 0.0, 0.0, True, (math.nan, 1.0))
+    assert ukf.health.nan_dropped == dropped + 1 and np.all(np.isfinite(ukf.x))
+    # driving, the reading is not fused at all: the field there is another
+    moving = DoubleUkf(CFG)
+    moving.x[V] = 0.2
+    moving._draw()
+    moving.fast_step(FAST_DT, 0.0, 0.0, False, (18.0, -4.0))
+    assert moving.health.mag_updates == 0

@@ -194,6 +194,21 @@ def test_the_wheels_standing_still_start_the_zero_rate_updates():
     assert run(LocalizationConfig(standstill_s=1.0))[0] == 12      # 1.0 .. 1.55 s
 
 
+def test_sync_carries_the_magnetometer_with_its_imu_sample_and_never_waits_for_it():
+    sync = MeasurementSync()
+    sync.push('mag', 1.0, (13.0, 2.0))
+    sync.push('imu', 1.0, (0.0, 0.0))
+    sync.push('wheels', 1.0, (1.0, 1.0))
+    assert sync.pop() == [Sample(1.0, (0.0, 0.0), (1.0, 1.0), (13.0, 2.0))]
+    # no reading for a stamp: the sample goes without one, nothing waits
+    sync.push('imu', 1.05, (0.0, 0.0))
+    sync.push('wheels', 1.05, (1.0, 1.0))
+    assert sync.pop() == [Sample(1.05, (0.0, 0.0), (1.0, 1.0), None)]
+    # a reading that comes after its stamp was released is stale
+    sync.push('mag', 1.05, (13.0, 2.0))
+    assert sync.stale == 1 and not sync.mag
+
+
 def test_double_localizer_through_the_sync_equals_feeding_in_order():
     samples, _ = synthetic_drive(duration_s=5.0)
     direct = Localizer(CFG, 'double')

@@ -9,6 +9,10 @@ from robovac_localization.models import (
     BG,
     D_W,
     DIM_X,
+    FX,
+    FY,
+    HX,
+    HY,
     KW,
     S_WIN,
     SG,
@@ -22,6 +26,9 @@ from robovac_localization.models import (
     Y,
     fast_process_noise,
     initial_covariance,
+    mag_field_walk,
+    mag_jacobian,
+    mag_measurement,
     motion,
     plain_velocity_measurement,
     process_noise,
@@ -60,8 +67,8 @@ def _state(x=0.0, y=0.0, th=0.0, v=0.0, w=0.0, bg=0.0, sg=0.0, kw=0.0, s_win=0.0
 # ----------------------------------------------------------------------------- motion
 
 def test_state_layout():
-    assert DIM_X == 12
-    assert (X, Y, TH, V, W, BG, SG, KW, S_WIN, D_W, BA, SW) == tuple(range(12))
+    assert DIM_X == 16
+    assert (X, Y, TH, V, W, BG, SG, KW, S_WIN, D_W, BA, SW, FX, FY, HX, HY) == tuple(range(16))
 
 
 def test_motion_matches_eqs_3_15_to_3_19_by_hand():
@@ -450,3 +457,48 @@ def test_imu_dead_reckoning_integrates_accel_and_drops_bad_samples():
     for args in ((0.0, 1.0, 0.0), (-0.05, 1.0, 0.0), (0.05, math.nan, 0.0), (0.05, 0.0, math.inf)):
         imu.step(*args)
     assert np.array_equal(imu.state, before)
+
+
+# ----------------------------------------------------------------------------- magnetometer
+
+def test_mag_measurement_turns_the_field_into_the_body_frame_plus_hard_iron():
+    x = np.zeros(DIM_X)
+    x[FX], x[FY], x[HX], x[HY] = 13.0, 2.0, 5.0, -4.0
+    assert mag_measurement(x) == pytest.approx([18.0, -2.0])
+    x[TH] = math.pi / 2                  # facing +y: the field's +x lies to the right
+    assert mag_measurement(x) == pytest.approx([2.0 + 5.0, -13.0 - 4.0])
+    # turning on the spot the reading turns by minus the body's rotation about h
+    a, b = x.copy(), x.copy()
+    a[TH], b[TH] = 0.3, 1.1
+    da, db = mag_measurement(a) - [5.0, -4.0], mag_measurement(b) - [5.0, -4.0]
+    turn = math.atan2(da[1], da[0]) - math.atan2(db[1], db[0])
+    assert turn == pytest.approx(0.8)
+
+
+def test_mag_jacobian_matches_finite_differences():
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        x = rng.normal(size=DIM_X)
+        x[FX:] *= 10.0
+        j = mag_jacobian(x)
+        for i in range(DIM_X):
+            e = np.zeros(DIM_X)
+            e[i] = 1e-6
+            num = (mag_measurement(x + e) - mag_measurement(x - e)) / 2e-6
+            assert j[:, i] == pytest.approx(num, abs=1e-5)
+
+
+def test_the_field_walks_with_the_distance_driven_not_with_time():
+    cfg = LocalizationConfig()
+    assert mag_field_walk(cfg, 0.0) == 0.0
+    assert mag_field_walk(cfg, -0.5) == mag_field_walk(cfg, 0.5) == \
+        pytest.approx(0.5 * cfg.mag_field_walk_ut ** 2)
+    q = process_noise(cfg, 0.05, _state(0.0, 0.0, 0.0, 0.3, 0.0))
+    assert q[FX, FX] == q[FY, FY] < 1e-6 and q[HX, HX] == q[HY, HY] < 1e-8
+    p = initial_covariance(cfg)
+    assert p[FX, FX] == cfg.mag_field_init_std_ut ** 2
+    assert p[HX, HX] == cfg.mag_hard_iron_init_std_ut ** 2
+    for bad in ({'use_magnetometer': 1}, {'mag_noise_std_ut': 0.0}, {'mag_gate': -1.0},
+                {'mag_max_speed_m_s': math.nan}, {'mag_field_walk_ut': -1.0}):
+        with pytest.raises(LocalizationConfigError):
+            LocalizationConfig(**bad)

@@ -18,6 +18,12 @@ def imu_sample(msg) -> tuple[float, float]:
     return float(msg.linear_acceleration.x), float(msg.angular_velocity.z)
 
 
+def mag_sample(msg) -> tuple[float, float]:
+    """The horizontal axes of a sensor_msgs/MagneticField (tesla) in microtesla, the
+    unit of the filter's field states."""
+    return float(msg.magnetic_field.x) * 1e6, float(msg.magnetic_field.y) * 1e6
+
+
 def wheel_sample(msg) -> tuple[float, float] | None:
     """Left and right wheel angles (rad) of a sensor_msgs/JointState, or None if absent."""
     try:

@@ -32,14 +32,21 @@ from .models import (
     BG,
     D_W,
     DIM_X,
+    FX,
+    FY,
     KW,
     SG,
     SW,
     TH,
+    V,
     LocalizationConfig,
     W,
     fast_process_noise,
     initial_covariance,
+    mag_field_walk,
+    mag_jacobian,
+    mag_measurement,
+    mag_noise,
     motion,
     plain_velocity_measurement,
     process_noise,
@@ -69,6 +76,8 @@ class FilterHealth:
     gated: int = 0                # innovations beyond the Mahalanobis gate
     resets: int = 0               # covariance lost positive definiteness
     standstill_updates: int = 0   # zero angular-rate updates (standing still)
+    mag_updates: int = 0          # magnetometer readings fused
+    mag_gated: int = 0            # ... and skipped beyond mag_gate (a local disturbance)
     heading_slips: int = 0        # wheel headings re-anchored after a slip
     last_reset: str = ''
     counts: dict = field(default_factory=dict)
@@ -219,11 +228,44 @@ class DoubleUkf:
         self.health.standstill_updates += 1
         self._commit('zero angular-rate update')
 
-    def fast_step(self, dt: float, accel_x: float, gyro_z: float, still: bool = False) -> bool:
+    def _mag_update(self, mag_xy) -> None:
+        """The magnetometer's horizontal axes (uT, body frame): R(theta)^T F + h
+        (models.py). Linear in F and h and smooth in theta, whose spread is a few
+        degrees, so the extended (first-order) update is as good as an unscented one
+        here, at a fraction of its cost; Joseph form, the carried points follow it as
+        they follow the gyro's. Not a consider update: turning on the spot, this is
+        what measures the turn absolutely, so it is what calibrates s_g."""
+        z = np.asarray(mag_xy, dtype=float)
+        r = mag_noise(self.config)
+        h = mag_jacobian(self.x)
+        y = z - mag_measurement(self.x)
+        s = h @ self.P @ h.T + r
+        si = np.linalg.inv(s)
+        gate = self.config.mag_gate
+        if gate > 0 and float(np.sqrt(y @ si @ y)) > gate:
+            self.health.mag_gated += 1
+            return
+        prior = (self.x.copy(), self.P.copy())
+        k = self.P @ h.T @ si
+        a = np.eye(len(self.x)) - k @ h
+        self.x = state_add(self.x, k @ y)
+        p = a @ self.P @ a.T + k @ r @ k.T
+        self.P = 0.5 * (p + p.T)
+        try:
+            self._remap(*prior)
+        except np.linalg.LinAlgError:
+            if is_spd(self.P):
+                self._draw()
+        self.health.mag_updates += 1
+        self._commit('magnetometer update')
+
+    def fast_step(self, dt: float, accel_x: float, gyro_z: float, still: bool = False,
+                  mag_xy=None) -> bool:
         """One fast step: carry the points dt forward with the accelerometer (eq 3.21),
-        correct with the gyro (eq 3.22) and, if the wheels say the robot stands
-        ``still`` and the gyro agrees, with omega = 0. Returns True if the gyro was
-        fused."""
+        correct with the gyro (eq 3.22), with the magnetometer's horizontal axes
+        ``mag_xy`` (uT, body frame; None: none this step) and, if the wheels say the
+        robot stands ``still`` and the gyro agrees, with omega = 0. Returns True if the
+        gyro was fused."""
         if not (math.isfinite(dt) and dt > 0):
             self.health.nan_dropped += 1
             return False
@@ -265,6 +307,13 @@ class DoubleUkf:
             if is_spd(self.P):
                 self._draw()          # else _commit resets and redraws
         self._commit('fast filter')
+        limit = self.config.mag_max_speed_m_s
+        if mag_xy is not None and self.config.use_magnetometer and len(self.x) == DIM_X \
+                and (limit <= 0 or abs(self.x[V]) <= limit):
+            if all(math.isfinite(float(v)) for v in mag_xy):
+                self._mag_update(mag_xy)
+            else:
+                self.health.nan_dropped += 1
         if standstill and fused:
             self._zero_rate()
         return fused
@@ -302,6 +351,11 @@ class DoubleUkf:
                 fused = True
             if self.restart is not None:        # the wheels' window restarts here too
                 self.x, self.P = self.restart(self.x, self.P)
+            if len(self.x) == DIM_X and self.config.use_magnetometer:   # the field of where
+                # the robot now stands
+                q = mag_field_walk(self.config, v_wheel * dt)
+                self.P[FX, FX] += q
+                self.P[FY, FY] += q
         else:
             self.health.nan_dropped += 1        # the next window spans this one too
         resets = self.health.resets
@@ -313,13 +367,22 @@ class DoubleUkf:
         return fused
 
 
+def baseline_covariance(config: LocalizationConfig) -> np.ndarray:
+    """initial_covariance for the single-sensor baselines, which read no magnetometer:
+    its four states known (and inert), not 15 uT unknown beside a 1e-6 heading."""
+    p = initial_covariance(config)
+    p[FX:, :] = p[:, FX:] = 0.0
+    p[FX:, FX:] = np.eye(DIM_X - FX) * 1e-6
+    return p
+
+
 class FastOnlyUkf:
     """The fast filter alone (IMU only), plain filterpy: the benchmark's comparison."""
 
     def __init__(self, config: LocalizationConfig):
         self.config = config
         self.ukf = make_ukf(config, 1, yaw_rate_measurement, 1.0 / config.fast_rate_hz)
-        self.ukf.P = initial_covariance(config)
+        self.ukf.P = baseline_covariance(config)
         self.ukf.R = np.array([[config.gyro_noise_std ** 2]])
 
     def step(self, dt: float, accel_x: float, gyro_z: float) -> None:
@@ -339,7 +402,7 @@ class SlowOnlyUkf:
     def __init__(self, config: LocalizationConfig):
         self.config = config
         self.ukf = make_ukf(config, 2, plain_velocity_measurement, 1.0 / config.slow_rate_hz)
-        self.ukf.P = initial_covariance(config)
+        self.ukf.P = baseline_covariance(config)
         self._good = self.ukf.P.copy()
 
     def step(self, dt: float, v_wheel: float, w_wheel: float) -> None:

@@ -24,14 +24,18 @@ class Sample:
     t: float
     imu: tuple | None = None        # (accel_x m/s^2, gyro_z rad/s)
     wheels: tuple | None = None     # (left rad, right rad)
+    mag: tuple | None = None        # (x uT, y uT): the magnetometer's horizontal axes
 
 
 class MeasurementSync:
-    """Release samples in stamp order once both streams have reached that stamp."""
+    """Release samples in stamp order once both streams have reached that stamp. The
+    magnetometer rides along with the IMU sample of its stamp and is never waited for
+    (a robot without one, or a late reading, only loses that reading)."""
 
     def __init__(self, max_lag_s: float = 0.5):
         self.imu: dict[float, tuple] = {}
         self.wheels: dict[float, tuple] = {}
+        self.mag: dict[float, tuple] = {}
         self.newest = {'imu': -math.inf, 'wheels': -math.inf}
         self.released = -math.inf
         self.max_lag_s = max_lag_s
@@ -42,7 +46,8 @@ class MeasurementSync:
             self.stale += 1
             return
         getattr(self, stream)[t] = value
-        self.newest[stream] = max(self.newest[stream], t)
+        if stream in self.newest:
+            self.newest[stream] = max(self.newest[stream], t)
 
     def pop(self) -> list[Sample]:
         """Samples whose stamp both streams have reached (or that are too old to wait)."""
@@ -50,9 +55,12 @@ class MeasurementSync:
         latest = max(self.newest.values())
         ready = sorted(t for t in set(self.imu) | set(self.wheels)
                        if t <= horizon or t < latest - self.max_lag_s)
-        out = [Sample(t, self.imu.pop(t, None), self.wheels.pop(t, None)) for t in ready]
+        out = [Sample(t, self.imu.pop(t, None), self.wheels.pop(t, None), self.mag.pop(t, None))
+               for t in ready]
         if out:
             self.released = out[-1].t
+            for t in [t for t in self.mag if t <= self.released]:
+                del self.mag[t]             # no IMU sample of its own: dropped
         return out
 
 
@@ -120,7 +128,7 @@ class Localizer:
             self.filter.step(dt, accel_x, gyro_z)
             return True
         if self.kind == 'double':
-            self.filter.fast_step(dt, accel_x, gyro_z, self._still(sample.t))
+            self.filter.fast_step(dt, accel_x, gyro_z, self._still(sample.t), sample.mag)
         else:
             self.filter.step(dt, accel_x, gyro_z)
         self.fast_count += 1

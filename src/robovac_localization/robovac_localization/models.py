@@ -40,6 +40,19 @@ measurement:
   standing still also means omega = 0, which the zero angular-rate update fuses
   (double_ukf.py) so that the gyro reads its bias itself.
 
+* F = (f_x, f_y), the horizontal magnetic field where the robot stands, in the odom
+  frame (microtesla), and h = (h_x, h_y), the magnetometer's hard-iron offset in the
+  body frame (with the vertical field a mounting tilt leaks in). The AK8963 reads
+  R(theta)^T F + h: indoors F is the earth's ~13 uT plus a disturbance of ~5 uT that
+  changes over a metre or two, so the magnetometer's heading is wrong by tens of
+  degrees in places and no absolute compass. But F depends on the place only: turning
+  on the spot it stands still while the reading turns by exactly the body's rotation.
+  So each turn on the spot measures the turn absolutely, which is what gives the
+  gyro's scale s_g (and then the wheels' s_w) instead of the priors' split of s_g -
+  s_w; F walks with the distance driven (``mag_field_walk``), h is a constant that
+  the turns themselves calibrate. With the true s_g given, bench-motion's passage run
+  replayed at 4 cm ATE instead of 29 cm.
+
 Everything here is pure numpy: the filters in double_ukf.py hand these functions to
 filterpy.
 """
@@ -50,8 +63,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-X, Y, TH, V, W, BG, SG, KW, S_WIN, D_W, BA, SW = range(12)
-DIM_X = 12
+X, Y, TH, V, W, BG, SG, KW, S_WIN, D_W, BA, SW, FX, FY, HX, HY = range(16)
+DIM_X = 16
 
 
 class LocalizationConfigError(ValueError):
@@ -94,6 +107,18 @@ class LocalizationConfig:
                                         # (0: no zero angular-rate update)
     standstill_yaw_rate_std: float = 0.001  # rad/s: how still the body is standing still
     mahalanobis_gate: float = 0.0       # reject innovations beyond this (0: off)
+    use_magnetometer: bool = True       # fuse /imu/mag (F and h above)
+    mag_noise_std_ut: float = 1.0       # uT per axis per sample: AK8963 noise 0.6 plus the
+                                        # vertical field a rocking body tilts in
+    mag_field_init_std_ut: float = 15.0  # uT per axis: F unknown at the start (earth ~13)
+    mag_hard_iron_init_std_ut: float = 10.0  # uT per axis: h unknown at the start
+    mag_field_walk_ut: float = 6.0      # uT/sqrt(m): how fast F changes as the robot drives
+                                        # (a 5 uT rms disturbance with 1.5 m correlation)
+    mag_max_speed_m_s: float = 0.05     # fuse it only this slow (on the spot): F stands
+                                        # still there, while driving it would lend the
+                                        # heading the disturbance's shape (0: always)
+    mag_gate: float = 5.0               # mag innovations beyond this many sigma: a local
+                                        # disturbance (a radiator, a cable), skipped (0: off)
     heading_slip_gate: float = 4.0      # wheel heading innovation beyond this many sigma:
                                         # the wheels slipped, re-anchor d_w (0: off)
     alpha: float = 1.0                  # Merwe scaled sigma points (lambda = 0: no
@@ -108,7 +133,9 @@ class LocalizationConfig:
                      'gyro_bias_walk', 'gyro_bias_init_std', 'gyro_scale_std',
                      'wheel_curvature_std', 'wheel_slip_per_sqrt_m',
                      'wheel_turn_slip_per_sqrt_rad', 'wheel_turn_scale_std', 'accel_bias_init_std',
-                     'accel_bias_walk', 'standstill_s', 'standstill_yaw_rate_std', 'alpha')
+                     'accel_bias_walk', 'standstill_s', 'standstill_yaw_rate_std', 'alpha',
+                     'mag_noise_std_ut', 'mag_field_init_std_ut', 'mag_hard_iron_init_std_ut',
+                     'mag_field_walk_ut')
         for name in positives:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -116,6 +143,15 @@ class LocalizationConfig:
         if self.standstill_gyro_gate < 0 or not math.isfinite(self.standstill_gyro_gate):
             raise LocalizationConfigError('standstill_gyro_gate must be >= 0 (0 disables '
                                           f'it), got {self.standstill_gyro_gate}')
+        if not isinstance(self.use_magnetometer, bool):
+            raise LocalizationConfigError(
+                f'use_magnetometer must be true or false, got {self.use_magnetometer!r}')
+        if self.mag_max_speed_m_s < 0 or not math.isfinite(self.mag_max_speed_m_s):
+            raise LocalizationConfigError('mag_max_speed_m_s must be >= 0 (0: no limit), '
+                                          f'got {self.mag_max_speed_m_s}')
+        if self.mag_gate < 0 or not math.isfinite(self.mag_gate):
+            raise LocalizationConfigError(f'mag_gate must be >= 0 (0 disables it), '
+                                          f'got {self.mag_gate}')
         if self.heading_slip_gate < 0 or not math.isfinite(self.heading_slip_gate):
             raise LocalizationConfigError('heading_slip_gate must be >= 0 (0 disables it), '
                                           f'got {self.heading_slip_gate}')
@@ -224,9 +260,11 @@ def state_add(x: np.ndarray, dx: np.ndarray) -> np.ndarray:
 def initial_covariance(config: LocalizationConfig) -> np.ndarray:
     """Docked at the odom origin, standing still, with the calibration's residual bias
     and the datasheet spread of the scale errors and the wheels' curvature."""
+    f, h = config.mag_field_init_std_ut ** 2, config.mag_hard_iron_init_std_ut ** 2
     return np.diag([1e-6, 1e-6, 1e-6, 1e-4, 1e-4, config.gyro_bias_init_std ** 2,
                     config.gyro_scale_std ** 2, config.wheel_curvature_std ** 2, 1e-12, 1e-12,
-                    config.accel_bias_init_std ** 2, config.wheel_turn_scale_std ** 2])
+                    config.accel_bias_init_std ** 2, config.wheel_turn_scale_std ** 2,
+                    f, f, h, h])
 
 
 def process_noise(config: LocalizationConfig, dt: float, x=None) -> np.ndarray:
@@ -242,6 +280,9 @@ def process_noise(config: LocalizationConfig, dt: float, x=None) -> np.ndarray:
                        config.wheel_turn_slip_per_sqrt_rad ** 2 * abs(x[W])) * dt
     q[D_W, D_W] += 1e-12
     q[BA, BA] = config.accel_bias_walk ** 2 * dt
+    q[FX, FX] = q[FY, FY] = 1e-6 * dt  # the field changes with the distance the wheels
+    q[HX, HX] = q[HY, HY] = 1e-8 * dt  # measure (mag_field_walk), not with v's noise
+
     q[V, V] = (config.process_accel_std * dt) ** 2
     q[W, W] = (config.process_yaw_accel_std * dt) ** 2
     return q
@@ -258,6 +299,32 @@ def zero_rate_measurement(x: np.ndarray) -> np.ndarray:
     the offset of a body standing level, not the one it has once rocked onto a caster
     (b_a), and stay claimed for the first few cm of a start that ticks no encoder yet."""
     return np.array([x[W]])
+
+
+def mag_measurement(x: np.ndarray) -> np.ndarray:
+    """The magnetometer's horizontal axes (uT): R(theta)^T F + h (the module docstring)."""
+    c, s = math.cos(x[TH]), math.sin(x[TH])
+    return np.array([c * x[FX] + s * x[FY] + x[HX], -s * x[FX] + c * x[FY] + x[HY]])
+
+
+def mag_jacobian(x: np.ndarray) -> np.ndarray:
+    """d mag_measurement / dx: linear in F and h, the heading only through R(theta)."""
+    c, s = math.cos(x[TH]), math.sin(x[TH])
+    h = np.zeros((2, len(x)))
+    h[0, TH], h[1, TH] = -s * x[FX] + c * x[FY], -c * x[FX] - s * x[FY]
+    h[0, FX], h[0, FY], h[1, FX], h[1, FY] = c, s, -s, c
+    h[0, HX] = h[1, HY] = 1.0
+    return h
+
+
+def mag_noise(config: LocalizationConfig) -> np.ndarray:
+    return np.eye(2) * config.mag_noise_std_ut ** 2
+
+
+def mag_field_walk(config: LocalizationConfig, distance_m: float) -> float:
+    """Variance (uT^2 per axis) the field F gains over a distance the wheels measured:
+    a random walk in the distance, none standing or turning on the spot."""
+    return config.mag_field_walk_ut ** 2 * abs(distance_m)
 
 
 def zero_rate_noise(config: LocalizationConfig) -> np.ndarray:

@@ -1,5 +1,6 @@
-"""ukf node: the double UKF on /imu/data and /joint_states -> /odometry/filtered, and
-plain wheel dead reckoning -> /odometry/wheel (the baseline it must beat).
+"""ukf node: the double UKF on /imu/data, /imu/mag and /joint_states ->
+/odometry/filtered, and plain wheel dead reckoning -> /odometry/wheel (the baseline it
+must beat).
 
 Both streams go through MeasurementSync, so samples are fused in stamp order however
 DDS interleaves the two topics; a message older than the last one on its topic is
@@ -15,11 +16,11 @@ from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
-from sensor_msgs.msg import Imu, JointState
+from sensor_msgs.msg import Imu, JointState, MagneticField
 
 from robovac_sim.ros_params import Param, declare_parameters, finite, positive, run_node
 
-from .conversions import imu_sample, odometry_msg, stamp_s, time_msg, wheel_sample
+from .conversions import imu_sample, mag_sample, odometry_msg, stamp_s, time_msg, wheel_sample
 from .localizer import Localizer, MeasurementSync
 from .models import LocalizationConfig, LocalizationConfigError
 
@@ -31,7 +32,9 @@ SENSOR_QOS = QoSProfile(history=qos_profile_sensor_data.history, depth=50,
 _DEFAULTS = LocalizationConfig()
 # Every field of LocalizationConfig is a parameter; the dataclass checks the ranges.
 PARAMS = [Param(f.name, getattr(_DEFAULTS, f.name), f'LocalizationConfig.{f.name} (see models.py)',
-                finite, 'a finite number') for f in fields(LocalizationConfig)]
+                *((lambda v: isinstance(v, bool), 'true or false')
+                  if isinstance(getattr(_DEFAULTS, f.name), bool) else (finite, 'a finite number')))
+          for f in fields(LocalizationConfig)]
 PARAMS += [Param('diagnostics_period_s', 1.0, 'wall seconds between /diagnostics', positive,
                  '> 0')]
 
@@ -47,13 +50,15 @@ class UkfNode(Node):
             raise SystemExit(f'ukf: {err}') from None
         self.localizer = Localizer(self.config, 'double')
         self.sync = MeasurementSync()
-        self.last_stamp = {'imu': -1.0, 'wheels': -1.0}
+        self.last_stamp = {'imu': -1.0, 'wheels': -1.0, 'mag': -1.0}
         self.out_of_order = 0
         self.bad_messages = 0
         self.filtered_pub = self.create_publisher(Odometry, '/odometry/filtered', 10)
         self.wheel_pub = self.create_publisher(Odometry, '/odometry/wheel', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Imu, '/imu/data', self._on_imu, SENSOR_QOS)
+        if self.localizer.config.use_magnetometer:
+            self.create_subscription(MagneticField, '/imu/mag', self._on_mag, SENSOR_QOS)
         self.create_subscription(JointState, '/joint_states', self._on_joints, SENSOR_QOS)
         self.create_timer(self.p['diagnostics_period_s'], self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -73,6 +78,11 @@ class UkfNode(Node):
         if self._accept('imu', t):
             self.sync.push('imu', t, imu_sample(msg))
             self._fuse()
+
+    def _on_mag(self, msg: MagneticField) -> None:
+        t = stamp_s(msg.header.stamp)
+        if self._accept('mag', t):
+            self.sync.push('mag', t, mag_sample(msg))
 
     def _on_joints(self, msg: JointState) -> None:
         t = stamp_s(msg.header.stamp)

@@ -61,6 +61,13 @@ ukf:
     mahalanobis_gate: 0.0         # 0: off
     heading_slip_gate: 4.0        # wheel heading innovation beyond this many sigma: the
                                   # wheels slipped, re-anchor their heading (0: off)
+    use_magnetometer: true        # fuse /imu/mag turning on the spot (models.py: F, h)
+    mag_noise_std_ut: 1.0         # uT per axis per sample
+    mag_field_init_std_ut: 15.0   # uT: the local field, unknown at the start
+    mag_hard_iron_init_std_ut: 10.0  # uT: the hard-iron offset, unknown at the start
+    mag_field_walk_ut: 6.0        # uT/sqrt(m): how fast the indoor field changes as it drives
+    mag_max_speed_m_s: 0.05       # fused only this slow (on the spot) (0: always)
+    mag_gate: 5.0                 # mag innovations beyond this many sigma are skipped (0: off)
 
 occupancy_grid:
   ros__parameters:
