@@ -237,8 +237,9 @@ class DoubleUkf:
         what measures the turn absolutely, so it is what calibrates s_g."""
         z = np.asarray(mag_xy, dtype=float)
         r = mag_noise(self.config)
-        h = mag_jacobian(self.x)
-        y = z - mag_measurement(self.x)
+        lead = 0.5 * self.fast_dt
+        h = mag_jacobian(self.x, lead)
+        y = z - mag_measurement(self.x, lead)
         s = h @ self.P @ h.T + r
         si = np.linalg.inv(s)
         gate = self.config.mag_gate

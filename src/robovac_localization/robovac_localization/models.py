@@ -301,17 +301,22 @@ def zero_rate_measurement(x: np.ndarray) -> np.ndarray:
     return np.array([x[W]])
 
 
-def mag_measurement(x: np.ndarray) -> np.ndarray:
-    """The magnetometer's horizontal axes (uT): R(theta)^T F + h (the module docstring)."""
-    c, s = math.cos(x[TH]), math.sin(x[TH])
+def mag_measurement(x: np.ndarray, lead_s: float = 0.0) -> np.ndarray:
+    """The magnetometer's horizontal axes (uT): R(theta)^T F + h (the module docstring),
+    at the heading theta + omega lead_s (the filter's heading trails a turn by half a
+    fast step, as for the wheels' heading)."""
+    th = x[TH] + x[W] * lead_s
+    c, s = math.cos(th), math.sin(th)
     return np.array([c * x[FX] + s * x[FY] + x[HX], -s * x[FX] + c * x[FY] + x[HY]])
 
 
-def mag_jacobian(x: np.ndarray) -> np.ndarray:
+def mag_jacobian(x: np.ndarray, lead_s: float = 0.0) -> np.ndarray:
     """d mag_measurement / dx: linear in F and h, the heading only through R(theta)."""
-    c, s = math.cos(x[TH]), math.sin(x[TH])
+    th = x[TH] + x[W] * lead_s
+    c, s = math.cos(th), math.sin(th)
     h = np.zeros((2, len(x)))
     h[0, TH], h[1, TH] = -s * x[FX] + c * x[FY], -c * x[FX] - s * x[FY]
+    h[:, W] = h[:, TH] * lead_s
     h[0, FX], h[0, FY], h[1, FX], h[1, FY] = c, s, -s, c
     h[0, HX] = h[1, HY] = 1.0
     return h
