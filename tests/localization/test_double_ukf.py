@@ -265,10 +265,10 @@ def test_double_ukf_is_close_to_but_not_the_same_as_filterpy_on_the_nonlinear_mo
         max_p = max(max_p, float(np.max(rel)))
     assert abs(wrap(ukf.x[TH] - (0.3 + 0.6 * 5.0))) < 0.1      # it did turn 3 rad
     assert abs(wrap(ref.x[TH] - (0.3 + 0.6 * 5.0))) < 0.1
-    # measured: 6.4e-6 m, 6.6e-7 rad, 6.8e-7 on the calibration states, and on P 0.6 %
-    # at most (the shape the carried points keep)
+    # measured: 6.4e-6 m, 6.6e-7 rad, 2.1e-6 on the calibration states (6.8e-7 with the
+    # wheels' turn slip at 0.02), and on P 0.6 % at most (the shape the points keep)
     assert max_pos < 2e-5 and max_th < 2e-6, (max_pos, max_th)
-    assert max_cal < 2e-6, max_cal                 # bias, scales, curvature, wheel heading
+    assert max_cal < 5e-6, max_cal                 # bias, scales, curvature, wheel heading
     assert max_p < 0.02, max_p                     # P, relative to its standard deviations
     # The accelerometer bias included. Its variance once came out 3x smaller than
     # filterpy's (0.0043 vs 0.0131 after 5 s; an EKF on this model, exact for b_a, v and

@@ -97,7 +97,9 @@ class LocalizationConfig:
     wheel_curvature_std: float = 0.03   # rad/m: prior of the wheels' curvature error (radii
                                         # good to 0.5 % each: sqrt(2) 0.005 / l)
     wheel_slip_per_sqrt_m: float = 0.005        # rad/sqrt(m): wheel heading error per travel
-    wheel_turn_slip_per_sqrt_rad: float = 0.02  # rad/sqrt(rad): ... per turn
+    wheel_turn_slip_per_sqrt_rad: float = 0.005  # rad/sqrt(rad): ... per turn (the sprung
+                                        # wheels keep their grip turning on the spot: 0.02
+                                        # trusted them 4x too little, the motion runs showed)
     wheel_turn_scale_std: float = 0.005  # fraction: prior of the wheels' turn-scale error
                                         # (mean radius 0.35 %, the track's contact width)
     accel_bias_init_std: float = 0.3    # m/s^2: the forward axis's offset once moving

@@ -52,7 +52,7 @@ ukf:
     wheel_curvature_std: 0.03     # rad/m: prior of the wheels' curvature error
     wheel_turn_scale_std: 0.005   # prior of the wheels' turn-scale error (fraction)
     wheel_slip_per_sqrt_m: 0.005  # rad/sqrt(m): wheel heading error growth per travel
-    wheel_turn_slip_per_sqrt_rad: 0.02   # rad/sqrt(rad): ... per turn
+    wheel_turn_slip_per_sqrt_rad: 0.005  # rad/sqrt(rad): ... per turn
     accel_bias_init_std: 0.3      # m/s^2: the accelerometer's forward offset once moving
     accel_bias_walk: 0.1          # m/s^2/sqrt(s): it changes as the body rocks on its casters
     standstill_s: 0.25            # s without an encoder tick: standing still ...
