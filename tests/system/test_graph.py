@@ -76,7 +76,14 @@ def wall_run(tmp_path_factory):
         box['killed_at'] = last_sim_time(gt)
         # the mapping node too, once it has saved a map: its restart must resume from it
         from robovac_mapping.map_io import load_map
-        wait_for(lambda: (out / 'map.yaml').exists(), 120, 'a saved map', run.proc)
+        def mapped_cells():
+            # the node saves every 5 s from its start, so its first file may predate its
+            # first pose (IMU calibration): wait for one with something mapped in it
+            try:
+                return int(np.count_nonzero(load_map(out / 'map.yaml')[0] >= 0))
+            except (OSError, ValueError):       # not there yet, or being replaced
+                return 0
+        wait_for(lambda: mapped_cells() > 100, 120, 'a saved map with cells mapped', run.proc)
         box['map_before_kill'] = load_map(out / 'map.yaml')
         os.kill(run.child_pids()['occupancy_grid_node'], signal.SIGKILL)
         box['code'] = run.wait(300)
