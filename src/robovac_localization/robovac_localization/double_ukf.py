@@ -212,12 +212,21 @@ class DoubleUkf:
         constant rate. Linear, so the plain Kalman update (Joseph form) is exact; the
         carried points follow it as they follow the gyro's."""
         r = zero_rate_noise(self.config)
-        prior = (self.x.copy(), self.P.copy())
         h = np.zeros((1, len(self.x)))
         h[0, W] = 1.0                                   # zero_rate_measurement's Jacobian
-        k = self.P @ h.T @ np.linalg.inv(h @ self.P @ h.T + r)
+        si = np.linalg.inv(h @ self.P @ h.T + r)
+        self.health.standstill_updates += 1
+        self._linear_update(h, 0.0 - zero_rate_measurement(self.x), r, si,
+                            'zero angular-rate update')
+
+    def _linear_update(self, h, y, r, si, where: str) -> None:
+        """A Kalman update with Jacobian h, innovation y, noise r and innovation
+        inverse si, in Joseph form; the carried points are moved onto the posterior as
+        after the gyro's update."""
+        prior = (self.x.copy(), self.P.copy())
+        k = self.P @ h.T @ si
         a = np.eye(len(self.x)) - k @ h
-        self.x = state_add(self.x, k @ (0.0 - zero_rate_measurement(self.x)))
+        self.x = state_add(self.x, k @ y)
         p = a @ self.P @ a.T + k @ r @ k.T
         self.P = 0.5 * (p + p.T)
         try:
@@ -225,8 +234,7 @@ class DoubleUkf:
         except np.linalg.LinAlgError:
             if is_spd(self.P):
                 self._draw()
-        self.health.standstill_updates += 1
-        self._commit('zero angular-rate update')
+        self._commit(where)
 
     def _mag_update(self, mag_xy) -> None:
         """The magnetometer's horizontal axes (uT, body frame): R(theta)^T F + h
@@ -246,19 +254,8 @@ class DoubleUkf:
         if gate > 0 and float(np.sqrt(y @ si @ y)) > gate:
             self.health.mag_gated += 1
             return
-        prior = (self.x.copy(), self.P.copy())
-        k = self.P @ h.T @ si
-        a = np.eye(len(self.x)) - k @ h
-        self.x = state_add(self.x, k @ y)
-        p = a @ self.P @ a.T + k @ r @ k.T
-        self.P = 0.5 * (p + p.T)
-        try:
-            self._remap(*prior)
-        except np.linalg.LinAlgError:
-            if is_spd(self.P):
-                self._draw()
         self.health.mag_updates += 1
-        self._commit('magnetometer update')
+        self._linear_update(h, y, r, si, 'magnetometer update')
 
     def fast_step(self, dt: float, accel_x: float, gyro_z: float, still: bool = False,
                   mag_xy=None) -> bool:
