@@ -224,6 +224,10 @@ def main(argv=None) -> int:
     code = runner(args, nodes, params_file, child_env())
     _ensure_metrics(args)
     _render_map(args)
+    if getattr(args, 'teardown_hung', False):   # a DDS entity that will not delete
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
     return code
 
 

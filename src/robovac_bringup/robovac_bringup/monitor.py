@@ -10,6 +10,7 @@ import importlib
 import inspect
 import signal
 import sys
+import threading
 import time
 
 import rclpy
@@ -25,6 +26,32 @@ from .bringup import FINAL_STATES, NODES, StatusLine
 from .supervisor import ChildSpec, Supervisor
 
 LINGER_S = 1.0          # after DONE/ERROR, let the last messages reach the evaluator
+TEARDOWN_TIMEOUT_S = 5.0
+
+
+def teardown(executor, nodes, timeout_s: float = TEARDOWN_TIMEOUT_S) -> bool:
+    """Destroy ``nodes`` and shut rclpy down, giving up after ``timeout_s``.
+
+    Fast DDS can block deleting a writer once its peers are gone (seen once in a
+    bench-motion run: the bringup hung in the monitor's destroy_publisher after its
+    children had stopped, until the benchmark's wall limit killed it, so it never
+    rendered map.png). The run's results do not depend on it, so the teardown runs in
+    a daemon thread; False means it hung and the caller should leave with os._exit
+    rather than wait for it again at interpreter exit."""
+    def work():
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+    worker = threading.Thread(target=work, name='rclpy-teardown', daemon=True)
+    worker.start()
+    worker.join(timeout_s)
+    if worker.is_alive():
+        print(f'[bringup] rclpy teardown still blocked after {timeout_s:.0f} s; '
+              'leaving it to process exit', file=sys.stderr)
+        return False
+    return True
 
 
 class Monitor(Node):
@@ -114,9 +141,7 @@ def run_processes(args, nodes, params_file, env) -> int:
                          supervisor.poll, lambda: supervisor.fatal)
     finally:
         supervisor.stop()
-        executor.remove_node(monitor)
-        monitor.destroy_node()
-        rclpy.try_shutdown()
+        args.teardown_hung = not teardown(executor, [monitor])
     return code
 
 
@@ -153,6 +178,4 @@ def run_single_process(args, nodes, params_file, env) -> int:
             executor.add_node(node)
         return _run_loop(args, executor, monitor, StatusLine(args.quiet), stop)
     finally:
-        for node in reversed(built + [monitor]):
-            node.destroy_node()
-        rclpy.try_shutdown()
+        args.teardown_hung = not teardown(executor, list(reversed(built + [monitor])))
