@@ -23,7 +23,7 @@ from filterpy.kalman import (
     UnscentedKalmanFilter,
     unscented_transform,
 )
-from robovac_localization.double_ukf import DoubleUkf, is_spd, sigma_points
+from robovac_localization.double_ukf import HELD_BY_GYRO, DoubleUkf, is_spd, sigma_points
 from robovac_localization.models import (
     BA,
     BG,
@@ -61,8 +61,9 @@ FAST_DT = 1.0 / CFG.fast_rate_hz
 SLOW_DT = 1.0 / CFG.slow_rate_hz
 K = CFG.fast_steps_per_slow
 LEAD_S = 0.5 * FAST_DT          # the lead slow_step hands the wheel model
-HELD = [SG, KW, SW]             # the states the gyro's update must not move
-FREE = [i for i in range(DIM_X) if i not in HELD]
+HELD = list(HELD_BY_GYRO)       # the states the gyro's update must not move
+FREE = [W, BG]                  # what a rate gyro reads
+CALIBRATION = [SG, KW, SW]
 
 
 # ----------------------------------------------------------------------------- linear model
@@ -592,13 +593,14 @@ def test_a_lost_covariance_in_the_fast_filter_resets_to_the_last_good_state():
 
 # ----------------------------------------------------------------------------- consider update
 
-def test_the_gyro_update_holds_its_scale_and_the_wheel_curvature():
+def test_the_gyro_update_moves_only_the_rate_and_the_bias():
     """The gyro cannot tell its scale from an unmodelled yaw acceleration, so its update
-    is a consider (Schmidt) update on s_g, k_w and s_w: their gain rows are zero, P
-    follows the Joseph form for that gain. Every other state and covariance is then
-    exactly the plain update's, the held block keeps its prior, and P = P_plain + D S D^T
-    stays SPD. The wheels' update is not held: it moves all three through the
-    cross-covariances with omega (and the wheel heading) that the steps built.
+    is a consider (Schmidt) update on every state but omega and b_g: their gain rows are
+    zero, P follows the Joseph form for that gain. omega, b_g and their covariance are
+    then exactly the plain update's, the held block keeps its prior, and
+    P = P_plain + D S D^T stays SPD. The wheels' update is not held: it moves s_g, k_w
+    and s_w through the cross-covariances with omega (and the wheel heading) that the
+    steps built.
 
     The moment: the second gyro sample of a turn from a straight drive. omega's prior is
     the first sample's, not yet correlated with s_g, so a plain update reads the yaw
@@ -609,9 +611,11 @@ def test_the_gyro_update_holds_its_scale_and_the_wheel_curvature():
     held.fast_step(FAST_DT, 0.0, rates[0])
     plain = copy.deepcopy(held)
     plain.consider = ()
-    prior = held.x.copy(), held.P.copy()        # the motion leaves s_g and k_w as they are
+    predicted = copy.deepcopy(held)             # the same step without a gyro reading
+    assert not predicted.fast_step(FAST_DT, 0.0, math.nan)
+    prior = predicted.x, predicted.P
     assert held.fast_step(FAST_DT, 0.0, rates[1]) and plain.fast_step(FAST_DT, 0.0, rates[1])
-    assert held.x[HELD] == pytest.approx(prior[0][HELD], abs=1e-12)
+    assert np.allclose(held.x[HELD], prior[0][HELD], rtol=0, atol=1e-12)
     assert abs(plain.x[SG] - prior[0][SG]) > 2.5e-4         # the plain update moves it
     assert np.allclose(held.x[FREE], plain.x[FREE], rtol=0, atol=1e-12)
     assert np.allclose(held.P[FREE], plain.P[FREE], rtol=0, atol=1e-15)
@@ -623,14 +627,50 @@ def test_the_gyro_update_holds_its_scale_and_the_wheel_curvature():
     # the rest of the window: still held; then the wheels move both
     for rate in rates[2:]:
         held.fast_step(FAST_DT, 0.0, rate)
-    assert held.x[HELD] == pytest.approx(prior[0][HELD], abs=1e-12)
+    assert held.x[CALIBRATION] == pytest.approx(prior[0][CALIBRATION], abs=1e-12)
     before = held.x.copy()
     assert held.slow_step(0.2, sum(rates) * FAST_DT)
-    assert np.all(np.abs(held.x[HELD] - before[HELD]) > 5e-5), held.x[HELD] - before[HELD]
+    assert np.all(np.abs(held.x[CALIBRATION] - before[CALIBRATION]) > 5e-5), \
+        held.x[CALIBRATION] - before[CALIBRATION]
     corr = held.P / np.sqrt(np.outer(np.diag(held.P), np.diag(held.P)))
     # measured: -0.48 and -0.066
     assert abs(corr[SG, W]) > 0.1 and abs(corr[KW, W]) > 0.01, (corr[SG, W], corr[KW, W])
     assert is_spd(held.P)
+
+
+def test_turning_on_the_spot_the_heading_follows_the_gyro():
+    """Six turns on the spot, all one way (2160 degrees), with a true gyro and no other
+    sensor: the heading must be the gyro's integral. It was not while the gyro's update
+    moved every state but the calibration: omega's prior correlation with the heading
+    (through s_g) is proportional to omega and the innovation is the rate's change, so
+    each update moved the heading by about c omega (delta omega), which sums to
+    -c/2 sum (delta omega)^2 over a turn, of one sign for every turn. That filter ended
+    113-116 degrees off over seeds 0-3 (bench-motion's passage run: 14 degrees in 55 s,
+    with the wheels and the magnetometer fused); holding the heading ends 0.5-2.9 off,
+    the gyro noise's random walk."""
+    rng = np.random.default_rng(0)
+    ukf = DoubleUkf(NO_MAG)
+    ramp_s, w_max = 0.15, 1.5
+    knots = [(0.0, 0.0)]
+    for _ in range(12):                         # stand 1 s, then half a turn
+        for duration, w in ((1.0, 0.0), (ramp_s, w_max), (math.pi / w_max - ramp_s, w_max),
+                            (ramp_s, 0.0)):
+            knots.append((knots[-1][0] + duration, w))
+    knots = np.array(knots)
+    h = 1e-3                                    # the truth, finely integrated
+    t = np.arange(0.0, knots[-1, 0], h)
+    w = np.interp(t, knots[:, 0], knots[:, 1])
+    th = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * h)])
+    stride = round(FAST_DT / h)
+    worst = 0.0
+    for k in range(1, len(t) // stride):
+        i = k * stride
+        assert ukf.fast_step(FAST_DT, 0.0, w[i] + rng.normal(0.0, NO_MAG.gyro_noise_std))
+        if k % K == 0:
+            ukf.slow_step(math.nan, math.nan)   # no wheels: the gyro alone
+        worst = max(worst, abs(float(wrap(ukf.x[TH] - th[i]))))
+    assert th[-1] > 6 * math.pi - 0.01
+    assert worst < math.radians(5.0), math.degrees(worst)
 
 
 # ----------------------------------------------------------------------------- calibration

@@ -97,6 +97,12 @@ def make_ukf(config: LocalizationConfig, dim_z: int, hx, dt: float, fx=motion,
                                  z_mean_fn=z_mean_fn, residual_z=residual_z)
 
 
+# What a rate gyro's reading may move: the rate and the bias it reads with the rate.
+# Every other state is held in its update (a consider update, ``DoubleUkf._schmidt``).
+GYRO_MOVES = (W, BG)
+HELD_BY_GYRO = tuple(i for i in range(DIM_X) if i not in GYRO_MOVES)
+
+
 def is_spd(p: np.ndarray) -> bool:
     if not np.all(np.isfinite(p)) or not np.allclose(p, p.T, atol=1e-9):
         return False
@@ -120,7 +126,7 @@ class DoubleUkf:
     def __init__(self, config: LocalizationConfig, x0=None, p0=None, fx=motion,
                  fast_hx=yaw_rate_measurement, slow_hx=wheel_measurement,
                  fast_q=fast_process_noise, fast_r=None, slow_r=wheel_noise,
-                 restart=restart_window, consider=(SG, KW, SW),
+                 restart=restart_window, consider=HELD_BY_GYRO,
                  slow_z_mean=wheel_measurement_mean, slow_residual=wheel_residual):
         self.config = config
         self.fast_dt = 1.0 / config.fast_rate_hz
@@ -133,7 +139,7 @@ class DoubleUkf:
         self.fast_q, self.slow_r = fast_q, slow_r
         self.fx = fx
         self.restart = restart        # (x, P) -> (x, P) at the start of a slow window
-        self.consider = tuple(consider or ())     # states the fast update must not move
+        self.consider = tuple(i for i in (consider or ()) if i < dim)   # held by the gyro
         self.x = np.zeros(DIM_X) if x0 is None else np.array(x0, dtype=float)
         self.P = initial_covariance(config) if p0 is None else np.array(p0, float)
         self.health = FilterHealth()
@@ -159,12 +165,21 @@ class DoubleUkf:
         self.points = moved
 
     def _schmidt(self, prior, f: UnscentedKalmanFilter) -> tuple:
-        """The fast update again with the calibration states held (a Schmidt, or
-        consider, update): their gain rows are zeroed and P follows the Joseph form for
-        that gain, so their cross-covariances stay right. The gyro alone cannot tell
-        its scale from an unmodelled yaw acceleration: when it may, every turn's start
-        pumps s_g (the benchmark saw +9 %); only the wheels calibrate it (and their own
-        curvature and turn scale)."""
+        """The fast update again with every state but omega and b_g held (a Schmidt,
+        or consider, update): their gain rows are zeroed and P follows the Joseph form
+        for that gain, so their cross-covariances stay right.
+
+        Why: the prior omega is the last sample's, so the innovation is the rate's change
+        since, and omega's prior correlations (with s_g, and through s_g with the
+        heading turned so far) are proportional to omega. A plain update moves a held
+        state by about c omega_prior (omega - omega_prior): summed over a turn that is
+        -c/2 sum (delta omega)^2, never zero, and of one sign for every turn. Through
+        s_g that pumped s_g at each turn's start (the benchmark saw +9 %); through the
+        heading (and d_w and the position) it turned the heading by 2-3 degrees per 5 s
+        of turning on the spot: bench-motion's passage run drifted 14 degrees in 55 s
+        where the gyro, integrated with the filter's own s_g and b_g, drifted 0.1. The
+        gyro measures a rate; its scale, the heading and the rest are the wheels' and the
+        magnetometer's to correct."""
         k, s = f.K, f.S
         kc = k.copy()
         kc[list(self.consider)] = 0.0
