@@ -616,3 +616,31 @@ def test_a_pause_ends_even_if_the_wheels_never_read_stopped():
         out = loop.ctrl.step(loop.t, p.pose, (p.wl + 0.01, p.wr + 0.01), p.w)
         p.step(out.duty)
     assert loop.ctrl.pauses >= 2 and loop.plant.x > 1.0
+
+
+def test_a_tilt_is_no_impact_but_the_same_drop_without_one_is():
+    """A caster climbing a sill tilts the nose down: the accelerometer's forward axis loses
+    g sin(tilt) of gravity, which reads as a deceleration (the living room's 8 mm bump:
+    4.6 degrees in 0.1 s, -0.8 m/s^2, confirmed as an impact before the pitch was
+    counted). The gyro's y axis sees the tilt, so the drop it explains is no impact;
+    the same readings with a still gyro are one."""
+    tilt = math.radians(4.6)
+    drop = 9.80665 * math.sin(tilt)
+    accel = [0.5] * 20 + [0.5 - drop] * 20          # the tilt stays while the caster climbs
+    rate = [0.0] * 40
+    rate[19] = rate[20] = tilt / (2 * DT)           # nose down over two samples
+    accel[19] = 0.5 - drop / 2
+
+    def run(pitch_rates):
+        det = ImpactDetector(ImpactConfig())
+        hits = []
+        for k in range(40):
+            det.record_command(k * DT, 0.2)
+            det.add_sample(k * DT, accel[k], pitch_rates[k])
+            hits.append(det.process(k * DT))
+        return sum(hits)
+
+    assert run(rate) == 0
+    assert run([0.0] * 40) == 1
+    # NaN pitch rates count as none
+    assert run([math.nan] * 40) == 1

@@ -48,6 +48,8 @@ from .motor_control import MotorControlConfig, MotorController
 from .pid import PositionControlConfig, PositionController
 from .safety import SafetyConfig, SafetyLayer, predict_footprint_collision
 
+GRAVITY_M_S2 = 9.80665
+
 # Internal modes; the status line (contract) is derived from them.
 IDLE = 'idle'
 FOLLOWING = 'following'
@@ -116,11 +118,14 @@ class ImpactConfig:
                                        # speed by their end: a wall stops the body, a rug
                                        # edge (8 mm, sprung wheels) only slows it
     motor_time_constant_s: float = 0.1  # the motors' nominal lag (motor_control.py)
+    pitch_time_constant_s: float = 2.0  # the pitch change (the gyro's y axis integrated)
+                                       # forgets at this rate: a residual bias of 0.005
+                                       # rad/s then stays a constant 0.1 m/s^2 of level
 
     def __post_init__(self):
         _check('impact.enabled', self.enabled, bool)
         for name in ('threshold_m_s2', 'steady_accel_m_s2', 'min_speed_m_s',
-                     'motor_time_constant_s', 'lost_speed_fraction'):
+                     'motor_time_constant_s', 'lost_speed_fraction', 'pitch_time_constant_s'):
             _check(f'impact.{name}', getattr(self, name))
         _check('impact.baseline_samples', self.baseline_samples, int, 1, strict=False)
         _check('impact.confirm_samples', self.confirm_samples, int, 0, strict=False)
@@ -204,6 +209,16 @@ class ImpactDetector:
     and then catches up). Only steady commands above ``min_speed_m_s``
     are judged, so starting, braking and the safety layer's slowing never count.
 
+    Pitching is no deceleration: a sill or a rug edge tilts the body as a caster or the
+    wheels climb it, and gravity's share along the body's x axis, g sin(pitch), moves
+    the accelerometer's reading as a deceleration would (the living room's 8 mm bump:
+    the rear caster climbing it tilted the nose 4.6 degrees down in 0.1 s, -0.8 m/s^2,
+    and was confirmed as an impact three times in one bench-motion run, each one a
+    collision mark that closed the way). So the forward reading is corrected by
+    g sin(p), with p the change of pitch, the gyro's y rate integrated (nose down is
+    positive about the y axis, which points left) and forgotten over
+    ``pitch_time_constant_s``, so a steady tilt stays in the running level.
+
     Samples are judged in stamp order against the command history by stamp, so the
     result does not depend on whether the IMU message of a tick arrives before or
     after the tick's encoder message."""
@@ -218,6 +233,8 @@ class ImpactDetector:
         self._history: deque = deque(maxlen=8)      # (t, ref) after each step's command
         self._samples: list = []                     # (t, accel_x) not yet judged
         self._ref = 0.0
+        self._pitch = 0.0                            # rad, the recent change of pitch
+        self._pitch_t = None                         # stamp of the last judged sample
         self.reset()
 
     def reset(self) -> None:
@@ -239,9 +256,12 @@ class ImpactDetector:
         self._ref += (v - self._ref) * a
         self._history.append((t, self._ref))
 
-    def add_sample(self, t: float, accel_x: float) -> None:
+    def add_sample(self, t: float, accel_x: float, pitch_rate: float = 0.0) -> None:
+        """One IMU sample: the forward specific force (m/s^2) and the gyro's y rate
+        (rad/s, the pitch rate; NaN counts as 0)."""
         if math.isfinite(t) and math.isfinite(accel_x):
-            self._samples.append((t, accel_x))
+            rate = pitch_rate if math.isfinite(pitch_rate) else 0.0
+            self._samples.append((t, accel_x, rate))
 
     def process(self, now_s: float) -> bool:
         """Judge the samples stamped up to now; True if one confirmed an impact."""
@@ -255,9 +275,20 @@ class ImpactDetector:
         if len(self._samples) > 100:           # a clock gone backwards: do not hoard
             self._samples = self._samples[-100:]
         hit = False
-        for t, accel in ready:
-            hit = self._judge(t, accel) or hit
+        for t, accel, rate in ready:
+            hit = self._judge(t, accel + GRAVITY_M_S2 * math.sin(self._tilt(t, rate))) or hit
         return hit
+
+    def _tilt(self, t: float, pitch_rate: float) -> float:
+        """The recent change of pitch at t (rad), the pitch rate integrated and forgotten
+        over pitch_time_constant_s."""
+        dt = 0.0 if self._pitch_t is None else t - self._pitch_t
+        if not (math.isfinite(dt) and 0.0 <= dt <= 1.0):
+            dt = 0.0                    # the first sample, a gap or a clock gone back
+        self._pitch_t = t
+        self._pitch = self._pitch * math.exp(-dt / self.config.pitch_time_constant_s) + \
+            pitch_rate * dt
+        return self._pitch
 
     def _judge(self, t: float, accel: float) -> bool:
         c = self.config
@@ -451,9 +482,10 @@ class MotionController:
     def update_cliff(self, name: str, range_m: float, stamp_s: float) -> None:
         self.safety.update_cliff(name, range_m, stamp_s)
 
-    def update_imu(self, stamp_s: float, accel_x: float) -> None:
-        """A forward acceleration sample of /imu/data for the impact check."""
-        self.impact.add_sample(_as_float(stamp_s), _as_float(accel_x))
+    def update_imu(self, stamp_s: float, accel_x: float, pitch_rate: float = 0.0) -> None:
+        """A sample of /imu/data for the impact check: the forward acceleration and the
+        pitch rate (the gyro's y axis)."""
+        self.impact.add_sample(_as_float(stamp_s), _as_float(accel_x), _as_float(pitch_rate))
 
     # --- the cycle ------------------------------------------------------------------------
     def step(self, now_s: float, pose, wheel_speeds, gyro_z: float,

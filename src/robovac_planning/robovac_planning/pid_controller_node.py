@@ -275,7 +275,7 @@ class PidControllerNode(Node):
             return
         self.gyro = (gyro, t)
         self.stamps['imu'] = t
-        self.core.update_imu(t, accel)
+        self.core.update_imu(t, accel, msg.angular_velocity.y)
 
     def _on_range(self, msg: Range, kind: str, name: str) -> None:
         # NaN and +-inf go through: the safety layer reads them (safety.py: +inf no

@@ -223,6 +223,8 @@ pid_controller:
       confirm_samples: 6          # no rebound (a bump) in this many samples after ...
       lost_speed_fraction: 0.5    # ... and this much of the commanded speed lost by then
       motor_time_constant_s: 0.1
+      pitch_time_constant_s: 2.0  # a tilt (sill, rug edge) is no deceleration: g sin of
+                                  # the pitch change (gyro y, forgotten this fast) is removed
     map:                          # /map -> configuration space for the predictive check
       occupied_threshold: 65
       free_threshold: 25
