@@ -226,22 +226,31 @@ def test_external_command_goes_through_the_predictive_check_and_the_safety_layer
     assert out.cmd[0] == pytest.approx(-0.10) and 'reverse_limit' in out.reasons
 
 
-def test_predictive_check_stops_short_of_a_map_wall_then_blocked():
+def test_predictive_check_stops_short_of_a_map_wall_looks_then_blocked():
     loop = Loop()
     loop.ctrl.set_map(wall_map(2.0))
     loop.ctrl.set_path([(0.0, 0.0), (2.5, 0.0)])    # a goal inside the wall
-    loop.run(15.0, until=lambda o: o.status.startswith('BLOCKED'))
+    loop.run(30.0, until=lambda o: o.status.startswith('BLOCKED'))
     assert loop.out.status == 'BLOCKED goal=2.500,0.000'
     rim_gap = 2.0 - (loop.plant.x + RADIUS)
     assert 0.0 < rim_gap < 0.12, rim_gap            # crept up, then stopped short
     assert loop.ctrl.collisions == 0
+    # held, it first looked left and right on the spot, once
+    assert loop.ctrl.looks == 1
+    look = [o for o in loop.log if 'look' in o.reasons]
+    assert all(o.cmd[0] == 0.0 for o in look)
+    turned = [o.cmd[1] for o in look]
+    assert max(turned) > 0.3 and min(turned) < -0.3
     loop.ctrl.set_map(wall_map(2.8))                # the map changes its mind
     out = loop.run(1.0)
     assert out.status == 'FOLLOWING goal=2.500,0.000' and out.cmd[0] > 0.0
 
 
+NO_LOOK = MotionControllerConfig(motion=MotionConfig(look_after_s=0.0))
+
+
 def test_blocked_by_a_sonar_obstacle_after_the_timeout_and_recovers():
-    loop = Loop(sonar=0.03)                         # 1.5 cm in front of the rim
+    loop = Loop(MotionController(NO_LOOK), sonar=0.03)   # 1.5 cm in front of the rim
     loop.ctrl.set_path([(0.0, 0.0), (2.0, 0.0)])
     held = loop.run(2.9)
     assert held.cmd[0] == 0.0 and held.status.startswith('FOLLOWING')
@@ -644,3 +653,29 @@ def test_a_tilt_is_no_impact_but_the_same_drop_without_one_is():
     assert run([0.0] * 40) == 1
     # NaN pitch rates count as none
     assert run([math.nan] * 40) == 1
+
+
+def test_held_in_front_of_a_closed_gap_it_looks_both_ways_then_carries_on():
+    """Held by the map in front of a gap it believes closed, the robot turns
+    look_angle_rad each way on the spot, standing look_dwell_s at each side, and comes
+    back to its heading (its sonar cones then sweep the gap's edges); it looks once per
+    place, and follows again as soon as the map opens."""
+    loop = Loop()
+    loop.ctrl.set_map(wall_map(2.0))
+    loop.ctrl.set_path([(0.0, 0.0), (2.5, 0.0)])
+    loop.run(40.0, until=lambda o: 'look' in o.reasons)
+    assert loop.ctrl.looks == 1
+    base = loop.plant.th
+    headings = []
+    while 'look' in loop.tick().reasons:
+        headings.append(loop.plant.th)
+    angle = MotionConfig().look_angle_rad
+    assert max(headings) - base == pytest.approx(angle, abs=0.08)
+    assert base - min(headings) == pytest.approx(angle, abs=0.08)
+    assert abs(loop.plant.th - base) < 0.08
+    assert len(headings) * DT < 8.0
+    loop.run(6.0)
+    assert loop.ctrl.looks == 1                     # not again from the same place
+    loop.ctrl.set_map(wall_map(2.8))                # the look opened the map
+    out = loop.run(1.0)
+    assert out.status == 'FOLLOWING goal=2.500,0.000' and out.cmd[0] > 0.0

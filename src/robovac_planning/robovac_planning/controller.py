@@ -152,13 +152,21 @@ class MotionConfig:
                                        # (0: never), see MotionController
     standstill_pause_s: float = 1.0    # ... for this long with the wheels stopped
     standstill_speed_m_s: float = 0.005  # a wheel slower than this is stopped
+    look_after_s: float = 1.0          # forward motion held this long: look left and
+                                       # right (0: never), see MotionController
+    look_angle_rad: float = 0.45       # ... turning this far each way on the spot
+    look_rate_rad_s: float = 0.8       # ... at most this fast
+    look_dwell_s: float = 0.5          # ... standing this long at each side
+    look_again_m: float = 0.1          # look again only this far from the last look
 
     def __post_init__(self):
         for name in ('cmd_vel_timeout_s', 'pose_timeout_s', 'blocked_timeout_s',
                      'blocked_speed_m_s', 'backoff_speed_m_s', 'backoff_distance_m',
                      'backoff_timeout_s', 'replan_timeout_s', 'nominal_period_s', 'max_dt_s',
-                     'standstill_pause_s', 'standstill_speed_m_s'):
+                     'standstill_pause_s', 'standstill_speed_m_s', 'look_angle_rad',
+                     'look_rate_rad_s', 'look_dwell_s', 'look_again_m'):
             _check(f'motion.{name}', getattr(self, name))
+        _check('motion.look_after_s', self.look_after_s, strict=False)
         _check('motion.standstill_every_s', self.standstill_every_s, strict=False)
         _check('motion.max_collisions', self.max_collisions, int, 1, strict=False)
         if self.max_dt_s < self.nominal_period_s:
@@ -430,6 +438,10 @@ class MotionController:
         self._pause_started = None
         self._last_request = (0.0, 0.0)
         self.pauses = 0
+        self._held_forward_since = None     # the PID's forward request held since
+        self._look = None                   # [base heading, step, dwell start, start time]
+        self._looked_at = None              # where the last look was, this goal
+        self.looks = 0
 
     # --- inputs ---------------------------------------------------------------------------
     def set_path(self, waypoints) -> None:
@@ -453,11 +465,14 @@ class MotionController:
         same_goal = self.goal is not None and self._goal_text(goal) == self._goal_text(self.goal)
         if not (same_goal and self.mode in (FOLLOWING, BACKING_OFF, WAITING_REPLAN)):
             self.goal_collisions = 0        # a new goal, or a new attempt after the end
+            self._looked_at = None
         self.goal = goal
         if self.mode == BACKING_OFF:
             self._pending_path = pts
             return
+        look = self._look if same_goal and self.mode == FOLLOWING else None
         self._start_following(pts)
+        self._look = look                   # a replan does not cut a look short
 
     def set_map(self, cspace: ConfigurationSpace | None) -> None:
         """The configuration space of the latest /map for the predictive check (None:
@@ -529,7 +544,11 @@ class MotionController:
         if self.mode == WAITING_REPLAN and now - self._waiting_since > m.replan_timeout_s:
             self._fail('no_replan')
         self._track_standstill(now, left, right)
-        if self.mode == FOLLOWING:
+        look = self._look_request(now, pose) if self.mode == FOLLOWING and pose_ok else None
+        if look is not None:
+            request, source = (0.0, look), 'look'
+            reasons.append('look')
+        elif self.mode == FOLLOWING:
             if pose_ok and self._pause_due(now):
                 # the PID is not stepped: its integrals must not wind up while held
                 source = 'pid'
@@ -544,7 +563,7 @@ class MotionController:
                     self._last_request = request
             else:
                 source = 'pid'
-        own = request if source in ('pid', 'backoff') else None
+        own = request if source in ('pid', 'backoff', 'look') else None
 
         # a fresh external command overrides
         ext = self._external
@@ -578,6 +597,7 @@ class MotionController:
         self.impact.record_command(now, cmd[0])
         self._sent = cmd
         self._track_blocked(now, source, request, cmd)
+        self._track_look(now, source, request, cmd, pose if pose_ok else None)
         out = self._output(duty, cmd, own, source, tuple(reasons), dt, point, kind)
         return out
 
@@ -622,6 +642,62 @@ class MotionController:
             return True
         return False
 
+    def _track_look(self, now: float, source: str, request, cmd, pose) -> None:
+        """Start a look once the PID's forward request has been held at ~zero (by the
+        predictive check or the safety layer) for look_after_s, unless the robot
+        already looked within look_again_m of here for this goal."""
+        m = self.config.motion
+        held = source == 'pid' and request[0] >= m.blocked_speed_m_s and \
+            abs(cmd[0]) < m.blocked_speed_m_s
+        if not held or pose is None or m.look_after_s <= 0.0 or self._look is not None:
+            self._held_forward_since = None
+            return
+        if self._held_forward_since is None:
+            self._held_forward_since = now
+        if now - self._held_forward_since < m.look_after_s:
+            return
+        if self._looked_at is not None and \
+                math.dist(self._looked_at, pose[:2]) < m.look_again_m:
+            return
+        self._look = [pose[2], 0, None, now]
+        self._looked_at = (pose[0], pose[1])
+        self._held_forward_since = None
+        self.looks += 1
+
+    def _look_request(self, now: float, pose) -> float | None:
+        """The turn rate of the look, None when there is none (or it just ended).
+
+        A sonar's cone sees only +-15 degrees about its axis, so a robot held in front
+        of a gap the map believes closed sees neither of its edges: from the middle of
+        bench-motion's 0.43 m passage, the cells the map had wrongly closed beside the
+        jambs lay 27-45 degrees off the centre sonar and 40 off the side ones, and three
+        seconds of standing there (a still sonar's readings weigh 1/k, mapper.py) left
+        them closed. Turning look_angle_rad each way on the spot sweeps the centre cone
+        across them with the long echo from beyond the gap. Turning on the spot is free
+        of the predictive check (a round robot's rim comes no nearer to anything)."""
+        if self._look is None:
+            return None
+        m = self.config.motion
+        base, step, dwell, started = self._look
+        targets = (m.look_angle_rad, -m.look_angle_rad, 0.0)
+        budget = 3.0 * (4.0 * m.look_angle_rad / m.look_rate_rad_s + 3.0 * m.look_dwell_s)
+        if now - started > budget:          # a turn that never arrives: give up
+            step = len(targets)
+        while step < len(targets):
+            err = math.remainder(base + targets[step] - pose[2], math.tau)
+            if abs(err) > 0.05 and dwell is None:
+                self._look[1:3] = [step, None]
+                return max(-m.look_rate_rad_s, min(m.look_rate_rad_s, 2.0 * err))
+            if dwell is None:
+                dwell = now
+            if now - dwell < m.look_dwell_s:
+                self._look[1:3] = [step, dwell]
+                return 0.0
+            step, dwell = step + 1, None
+        self._look = None
+        self.position.reset_derivatives()
+        return None
+
     def _predict(self, pose, v: float, w: float) -> float:
         p = self.config.predict
         return predict_footprint_collision(pose, v, w, self.cspace, p.horizon_s, p.rate_hz,
@@ -663,7 +739,7 @@ class MotionController:
         self.impact.reset()
         if self.mode == FOLLOWING:
             self.goal_collisions += 1
-            self.mode = BACKING_OFF
+            self.mode, self._look = BACKING_OFF, None
             self._backoff = (now, pose)
             self._pending_path = None
             self.position.stop()
@@ -714,6 +790,7 @@ class MotionController:
 
     def _reset_motion_state(self) -> None:
         self.blocked, self._held_since = False, None
+        self._held_forward_since, self._look = None, None
         self._backoff = None
         self.detector.reset()
         self.impact.reset()

@@ -173,6 +173,11 @@ pid_controller:
                                   # the UKF's zero-rate update pins the gyro bias (0: off)
       standstill_pause_s: 1.0     # ... this long with both wheels stopped
       standstill_speed_m_s: 0.005 # a wheel slower than this is stopped
+      look_after_s: 1.0           # forward motion held this long: look both ways (0: off)
+      look_angle_rad: 0.45        # ... turning this far each way on the spot
+      look_rate_rad_s: 0.8
+      look_dwell_s: 0.5           # ... standing this long at each side
+      look_again_m: 0.1           # once per place (and goal)
     position:                     # pid.PositionControlConfig, eqs 3.64-3.69
       distance: {kp: 3.0, ki: 0.1, kd: 0.0, integral_window_s: 1.0}
       heading: {kp: 2.5, ki: 0.5, kd: 0.1, integral_window_s: 1.0}
