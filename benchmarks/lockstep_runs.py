@@ -13,6 +13,7 @@ its own set.
 from __future__ import annotations
 
 import argparse
+import fcntl
 import itertools
 import json
 import math
@@ -20,6 +21,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -152,13 +154,46 @@ def wall_limit(mission: Mission) -> float:
     return 120.0 + mission.max_sim_time_s        # RTF >= 1 even with two runs at once
 
 
+def claim_domains(n: int) -> tuple[list[int], list]:
+    """n ROS domains of DOMAIN_IDS no other benchmark on this machine holds, each held
+    by an exclusive lock on a file in the temp directory until the returned files are
+    closed (or the process ends). Two benchmarks run at once once picked their domains
+    from their pids and shared one: each run then heard the other's graph (a
+    localization run ended when the other's mission said DONE)."""
+    base = os.getpid() % len(DOMAIN_IDS)
+    domains, locks = [], []
+    for i in range(len(DOMAIN_IDS)):
+        domain = DOMAIN_IDS[(base + i) % len(DOMAIN_IDS)]
+        lock = open(Path(tempfile.gettempdir()) / f'robovac-bench-domain-{domain}.lock', 'w')  # noqa: SIM115
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        domains.append(domain)
+        locks.append(lock)
+        if len(domains) == n:
+            return domains, locks
+    for lock in locks:
+        lock.close()
+    raise SystemExit(f'no free ROS domain in {DOMAIN_IDS.start}-{DOMAIN_IDS.stop - 1}: '
+                     'too many benchmarks at once')
+
+
 def run_all(missions: list[Mission], out: Path, worlds: dict) -> dict[str, float]:
     """Run the missions, PARALLEL_RUNS at a time; returns each run's wall time (s)."""
     pending = list(missions)
     running: dict[int, tuple] = {}               # domain -> (mission, proc, log, t0)
     walls: dict[str, float] = {}
-    base = os.getpid() % len(DOMAIN_IDS)
-    domains = [DOMAIN_IDS[(base + i) % len(DOMAIN_IDS)] for i in range(PARALLEL_RUNS)]
+    domains, locks = claim_domains(PARALLEL_RUNS)
+    try:
+        return _run_all(pending, running, walls, domains, out, worlds)
+    finally:
+        for lock in locks:
+            lock.close()
+
+
+def _run_all(pending, running, walls, domains, out, worlds) -> dict[str, float]:
     while pending or running:
         for domain in domains:
             if domain not in running and pending:
