@@ -239,7 +239,7 @@ class ImpactDetector:
         self.impacts = 0
         self.last_drop = 0.0
         self._history: deque = deque(maxlen=8)      # (t, ref) after each step's command
-        self._samples: list = []                     # (t, accel_x) not yet judged
+        self._samples: list = []                     # (t, accel_x, pitch rate) to judge
         self._ref = 0.0
         self._pitch = 0.0                            # rad, the recent change of pitch
         self._pitch_t = None                         # stamp of the last judged sample
@@ -860,4 +860,6 @@ class MotionController:
             'source': out.source if out else 'none',
             'map': self.cspace is not None,
             'dt_anomalies': self.dt_anomalies,
+            'standstill_pauses': self.pauses,
+            'looks': self.looks,
         }
