@@ -679,3 +679,38 @@ def test_held_in_front_of_a_closed_gap_it_looks_both_ways_then_carries_on():
     loop.ctrl.set_map(wall_map(2.8))                # the look opened the map
     out = loop.run(1.0)
     assert out.status == 'FOLLOWING goal=2.500,0.000' and out.cmd[0] > 0.0
+
+
+def test_a_rocking_body_does_not_teach_the_running_level():
+    """Crossing a sill's far edge the nose dips: the gyro's y axis sees it a sample
+    before the accelerometer does, so the corrected reading overshoots while the body
+    rocks. Learnt into the running level, that overshoot makes the ordinary readings
+    after it look like lost speed (bench-motion's living room: 0.4 m/s^2 of level, an
+    impact with the body still at 0.28 m/s). Rocking samples stay out of the level;
+    with the rule off (a rocking rate no sample reaches) the same readings are an
+    impact, and a real stop after the rocking still is one."""
+    g = 9.80665
+    tilt = math.radians(3.8)
+    rate = [0.0] * 40
+    rate[20] = rate[21] = tilt / (2 * DT)
+    lean = g * math.sin(tilt)                   # what the tilt takes off the reading
+    accel = [0.1] * 40
+    accel[20] = 0.1                             # the reading lags the gyro a sample
+    accel[21] = 0.1 - lean / 2
+    accel[22] = 0.1 - lean - 0.7                # the dip's jolt
+    for k in range(23, 40):
+        accel[k] = 0.1 - lean - 0.25            # then a little slower, not stopped
+
+    def run(readings, config=ImpactConfig()):
+        det = ImpactDetector(config)
+        hits = 0
+        for k in range(40):
+            det.record_command(k * DT, 0.28)
+            det.add_sample(k * DT, readings[k], rate[k])
+            hits += det.process(k * DT)
+        return hits
+
+    assert run(accel) == 0
+    assert run(accel, ImpactConfig(rocking_rate_rad_s=100.0)) == 1
+    stopped = accel[:23] + [0.1 - lean - 4.0] + [0.1 - lean] * 16   # a wall after it
+    assert run(stopped) == 1

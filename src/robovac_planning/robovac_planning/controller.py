@@ -121,11 +121,14 @@ class ImpactConfig:
     pitch_time_constant_s: float = 2.0  # the pitch change (the gyro's y axis integrated)
                                        # forgets at this rate: a residual bias of 0.005
                                        # rad/s then stays a constant 0.1 m/s^2 of level
+    rocking_rate_rad_s: float = 0.2    # a sample pitching faster than this is kept out
+                                       # of the running level (the body is rocking)
 
     def __post_init__(self):
         _check('impact.enabled', self.enabled, bool)
         for name in ('threshold_m_s2', 'steady_accel_m_s2', 'min_speed_m_s',
-                     'motor_time_constant_s', 'lost_speed_fraction', 'pitch_time_constant_s'):
+                     'motor_time_constant_s', 'lost_speed_fraction', 'pitch_time_constant_s',
+                     'rocking_rate_rad_s'):
             _check(f'impact.{name}', getattr(self, name))
         _check('impact.baseline_samples', self.baseline_samples, int, 1, strict=False)
         _check('impact.confirm_samples', self.confirm_samples, int, 0, strict=False)
@@ -225,7 +228,11 @@ class ImpactDetector:
     collision mark that closed the way). So the forward reading is corrected by
     g sin(p), with p the change of pitch, the gyro's y rate integrated (nose down is
     positive about the y axis, which points left) and forgotten over
-    ``pitch_time_constant_s``, so a steady tilt stays in the running level.
+    ``pitch_time_constant_s``, so a steady tilt stays in the running level. While the
+    body rocks (pitching faster than ``rocking_rate_rad_s``) the corrected reading
+    overshoots by a sample or two, so such samples stay out of the running level (one
+    crossing of the bump's far edge otherwise raised the level by 0.4 m/s^2 and the
+    next 0.3 s of ordinary readings looked like a lost 0.19 m/s).
 
     Samples are judged in stamp order against the command history by stamp, so the
     result does not depend on whether the IMU message of a tick arrives before or
@@ -284,7 +291,8 @@ class ImpactDetector:
             self._samples = self._samples[-100:]
         hit = False
         for t, accel, rate in ready:
-            hit = self._judge(t, accel + GRAVITY_M_S2 * math.sin(self._tilt(t, rate))) or hit
+            corrected = accel + GRAVITY_M_S2 * math.sin(self._tilt(t, rate))
+            hit = self._judge(t, corrected, abs(rate) > self.config.rocking_rate_rad_s) or hit
         return hit
 
     def _tilt(self, t: float, pitch_rate: float) -> float:
@@ -298,7 +306,7 @@ class ImpactDetector:
             pitch_rate * dt
         return self._pitch
 
-    def _judge(self, t: float, accel: float) -> bool:
+    def _judge(self, t: float, accel: float, rocking: bool = False) -> bool:
         c = self.config
         prior = [h for h in self._history if h[0] < t - 1e-9]
         if len(prior) < 2:
@@ -335,7 +343,8 @@ class ImpactDetector:
                     return self._fire(drop)
                 self._candidate = [level, drop, 0, drop * self.period_s]
                 return False
-        self._baseline.append(resid)
+        if not rocking:                 # the gravity correction lags a rocking body
+            self._baseline.append(resid)
         return False
 
     def _fire(self, drop: float) -> bool:

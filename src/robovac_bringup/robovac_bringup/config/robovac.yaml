@@ -230,6 +230,7 @@ pid_controller:
       motor_time_constant_s: 0.1
       pitch_time_constant_s: 2.0  # a tilt (sill, rug edge) is no deceleration: g sin of
                                   # the pitch change (gyro y, forgotten this fast) is removed
+      rocking_rate_rad_s: 0.2     # samples pitching faster stay out of the running level
     map:                          # /map -> configuration space for the predictive check
       occupied_threshold: 65
       free_threshold: 25
