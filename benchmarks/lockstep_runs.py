@@ -182,18 +182,19 @@ def claim_domains(n: int) -> tuple[list[int], list]:
 
 def run_all(missions: list[Mission], out: Path, worlds: dict) -> dict[str, float]:
     """Run the missions, PARALLEL_RUNS at a time; returns each run's wall time (s)."""
-    pending = list(missions)
-    running: dict[int, tuple] = {}               # domain -> (mission, proc, log, t0)
-    walls: dict[str, float] = {}
     domains, locks = claim_domains(PARALLEL_RUNS)
     try:
-        return _run_all(pending, running, walls, domains, out, worlds)
+        return _run_on(domains, missions, out, worlds)
     finally:
         for lock in locks:
             lock.close()
 
 
-def _run_all(pending, running, walls, domains, out, worlds) -> dict[str, float]:
+def _run_on(domains: list[int], missions: list[Mission], out: Path,
+            worlds: dict) -> dict[str, float]:
+    pending = list(missions)
+    running: dict[int, tuple] = {}               # domain -> (mission, proc, log, t0)
+    walls: dict[str, float] = {}
     while pending or running:
         for domain in domains:
             if domain not in running and pending:

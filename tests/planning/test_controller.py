@@ -22,6 +22,7 @@ from robovac_planning.controller import (
     BACKING_OFF,
     FAILED,
     FOLLOWING,
+    GRAVITY_M_S2,
     REACHED,
     WAITING_REPLAN,
     ImpactConfig,
@@ -627,6 +628,18 @@ def test_a_pause_ends_even_if_the_wheels_never_read_stopped():
     assert loop.ctrl.pauses >= 2 and loop.plant.x > 1.0
 
 
+def impacts(accel, pitch_rates, speed, config=ImpactConfig()):
+    """Impacts an ImpactDetector confirms on these samples (one per DT) under a steady
+    command of ``speed``."""
+    det = ImpactDetector(config)
+    hits = 0
+    for k, (a, rate) in enumerate(zip(accel, pitch_rates)):
+        det.record_command(k * DT, speed)
+        det.add_sample(k * DT, a, rate)
+        hits += det.process(k * DT)
+    return hits
+
+
 def test_a_tilt_is_no_impact_but_the_same_drop_without_one_is():
     """A caster climbing a sill tilts the nose down: the accelerometer's forward axis loses
     g sin(tilt) of gravity, which reads as a deceleration (the living room's 8 mm bump:
@@ -634,25 +647,15 @@ def test_a_tilt_is_no_impact_but_the_same_drop_without_one_is():
     counted). The gyro's y axis sees the tilt, so the drop it explains is no impact;
     the same readings with a still gyro are one."""
     tilt = math.radians(4.6)
-    drop = 9.80665 * math.sin(tilt)
+    drop = GRAVITY_M_S2 * math.sin(tilt)
     accel = [0.5] * 20 + [0.5 - drop] * 20          # the tilt stays while the caster climbs
     rate = [0.0] * 40
     rate[19] = rate[20] = tilt / (2 * DT)           # nose down over two samples
     accel[19] = 0.5 - drop / 2
-
-    def run(pitch_rates):
-        det = ImpactDetector(ImpactConfig())
-        hits = []
-        for k in range(40):
-            det.record_command(k * DT, 0.2)
-            det.add_sample(k * DT, accel[k], pitch_rates[k])
-            hits.append(det.process(k * DT))
-        return sum(hits)
-
-    assert run(rate) == 0
-    assert run([0.0] * 40) == 1
+    assert impacts(accel, rate, 0.2) == 0
+    assert impacts(accel, [0.0] * 40, 0.2) == 1
     # NaN pitch rates count as none
-    assert run([math.nan] * 40) == 1
+    assert impacts(accel, [math.nan] * 40, 0.2) == 1
 
 
 def test_held_in_front_of_a_closed_gap_it_looks_both_ways_then_carries_on():
@@ -689,28 +692,17 @@ def test_a_rocking_body_does_not_teach_the_running_level():
     impact with the body still at 0.28 m/s). Rocking samples stay out of the level;
     with the rule off (a rocking rate no sample reaches) the same readings are an
     impact, and a real stop after the rocking still is one."""
-    g = 9.80665
     tilt = math.radians(3.8)
     rate = [0.0] * 40
     rate[20] = rate[21] = tilt / (2 * DT)
-    lean = g * math.sin(tilt)                   # what the tilt takes off the reading
+    lean = GRAVITY_M_S2 * math.sin(tilt)        # what the tilt takes off the reading
     accel = [0.1] * 40
     accel[20] = 0.1                             # the reading lags the gyro a sample
     accel[21] = 0.1 - lean / 2
     accel[22] = 0.1 - lean - 0.7                # the dip's jolt
     for k in range(23, 40):
         accel[k] = 0.1 - lean - 0.25            # then a little slower, not stopped
-
-    def run(readings, config=ImpactConfig()):
-        det = ImpactDetector(config)
-        hits = 0
-        for k in range(40):
-            det.record_command(k * DT, 0.28)
-            det.add_sample(k * DT, readings[k], rate[k])
-            hits += det.process(k * DT)
-        return hits
-
-    assert run(accel) == 0
-    assert run(accel, ImpactConfig(rocking_rate_rad_s=100.0)) == 1
+    assert impacts(accel, rate, 0.28) == 0
+    assert impacts(accel, rate, 0.28, ImpactConfig(rocking_rate_rad_s=100.0)) == 1
     stopped = accel[:23] + [0.1 - lean - 4.0] + [0.1 - lean] * 16   # a wall after it
-    assert run(stopped) == 1
+    assert impacts(stopped, rate, 0.28) == 1

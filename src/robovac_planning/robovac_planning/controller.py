@@ -354,6 +354,18 @@ class ImpactDetector:
         return True
 
 
+@dataclass
+class _Look:
+    """A look in progress: the heading it turns about, the side it is at (0, 1, 2:
+    +angle, -angle, back), since when it has stood there (None: still turning), and
+    when it began."""
+
+    base: float
+    started: float
+    step: int = 0
+    dwell_since: float | None = None
+
+
 @dataclass(frozen=True)
 class CycleOutput:
     """One cycle's result.
@@ -448,7 +460,7 @@ class MotionController:
         self._last_request = (0.0, 0.0)
         self.pauses = 0
         self._held_forward_since = None     # the PID's forward request held since
-        self._look = None                   # [base heading, step, dwell start, start time]
+        self._look: _Look | None = None
         self._looked_at = None              # where the last look was, this goal
         self.looks = 0
 
@@ -668,7 +680,7 @@ class MotionController:
         if self._looked_at is not None and \
                 math.dist(self._looked_at, pose[:2]) < m.look_again_m:
             return
-        self._look = [pose[2], 0, None, now]
+        self._look = _Look(base=pose[2], started=now)
         self._looked_at = (pose[0], pose[1])
         self._held_forward_since = None
         self.looks += 1
@@ -684,25 +696,23 @@ class MotionController:
         them closed. Turning look_angle_rad each way on the spot sweeps the centre cone
         across them with the long echo from beyond the gap. Turning on the spot is free
         of the predictive check (a round robot's rim comes no nearer to anything)."""
-        if self._look is None:
+        look = self._look
+        if look is None:
             return None
         m = self.config.motion
-        base, step, dwell, started = self._look
         targets = (m.look_angle_rad, -m.look_angle_rad, 0.0)
         budget = 3.0 * (4.0 * m.look_angle_rad / m.look_rate_rad_s + 3.0 * m.look_dwell_s)
-        if now - started > budget:          # a turn that never arrives: give up
-            step = len(targets)
-        while step < len(targets):
-            err = math.remainder(base + targets[step] - pose[2], math.tau)
-            if abs(err) > 0.05 and dwell is None:
-                self._look[1:3] = [step, None]
-                return max(-m.look_rate_rad_s, min(m.look_rate_rad_s, 2.0 * err))
-            if dwell is None:
-                dwell = now
-            if now - dwell < m.look_dwell_s:
-                self._look[1:3] = [step, dwell]
+        if now - look.started > budget:     # a turn that never arrives: give up
+            look.step = len(targets)
+        while look.step < len(targets):
+            if look.dwell_since is None:
+                err = math.remainder(look.base + targets[look.step] - pose[2], math.tau)
+                if abs(err) > 0.05:
+                    return max(-m.look_rate_rad_s, min(m.look_rate_rad_s, 2.0 * err))
+                look.dwell_since = now
+            if now - look.dwell_since < m.look_dwell_s:
                 return 0.0
-            step, dwell = step + 1, None
+            look.step, look.dwell_since = look.step + 1, None
         self._look = None
         self.position.reset_derivatives()
         return None
