@@ -706,3 +706,63 @@ def test_a_rocking_body_does_not_teach_the_running_level():
     assert impacts(accel, rate, 0.28, ImpactConfig(rocking_rate_rad_s=100.0)) == 1
     stopped = accel[:23] + [0.1 - lean - 4.0] + [0.1 - lean] * 16   # a wall after it
     assert impacts(stopped, rate, 0.28) == 1
+
+
+def blocks_map(*blocks, size=(3.0, 4.0), res=0.01):
+    """A map with the rectangles (x0, x1, y0, y1) occupied, origin (0, -2); 1 cm cells,
+    so that the clearances below are the blocks' to within millimetres."""
+    occ = np.zeros((round(size[1] / res), round(size[0] / res)), np.int8)
+    for x0, x1, y0, y1 in blocks:
+        occ[round((y0 + 2.0) / res):round((y1 + 2.0) / res), round(x0 / res):round(x1 / res)] \
+            = OCCUPIED
+    return inflate(occ, GridGeometry(res, 0.0, -size[1] / 2))
+
+
+def closest_pass(loop, blocks, seconds):
+    """Run until the goal is reached or BLOCKED; the least true rim clearance to the
+    blocks on the way."""
+    closest = math.inf
+    for _ in range(round(seconds / DT)):
+        out = loop.tick()
+        x, y = loop.plant.x, loop.plant.y
+        closest = min([closest] + [math.hypot(max(x0 - x, 0.0, x - x1), max(y0 - y, 0.0, y - y1))
+                                   - RADIUS for x0, x1, y0, y1 in blocks])
+        if loop.ctrl.mode == REACHED or out.status.startswith('BLOCKED'):
+            break
+    return closest
+
+
+@pytest.mark.parametrize('comfort', [True, False])
+def test_it_keeps_a_comfort_margin_off_what_the_map_finds_beside_its_plan(comfort):
+    """A block mapped after the plan was made, 3.5 cm from the robot's rim as it would
+    pass: with the comfort margin (5 cm) the predictive check holds the robot short of
+    it; with the plain 2 cm margin it drives past at 3.5 cm, which is less than the
+    map's cells and the estimate's drift can vouch for."""
+    block = (1.0, 1.5, 0.2, 1.0)
+    predict = PredictConfig() if comfort else PredictConfig(comfort_margin_m=0.02)
+    loop = Loop(MotionController(MotionControllerConfig(predict=predict, motion=NO_LOOK.motion)))
+    loop.ctrl.set_map(blocks_map())
+    loop.ctrl.set_path([(0.0, 0.0), (2.5, 0.0)])
+    loop.run(2.0)                                   # the plan met an empty map
+    loop.ctrl.set_map(blocks_map(block))
+    closest = closest_pass(loop, [block], 30.0)
+    if comfort:
+        assert loop.out.status.startswith('BLOCKED') and loop.plant.x < 1.0
+        assert closest > 0.045, closest
+    else:
+        assert loop.ctrl.mode == REACHED and 0.02 < closest < 0.04, closest
+    assert loop.ctrl.collisions == 0
+
+
+def test_through_a_passage_the_plan_threads_it_keeps_the_plan_s_own_margin():
+    """The same 3.5 cm on both sides, but mapped before the plan was made (a passage
+    0.40 m wide for the 0.33 m robot): the plan threads it on purpose, so the margin
+    there is the plan's own clearance less 1 cm, and the robot goes through."""
+    blocks = [(1.0, 1.5, 0.2, 1.0), (1.0, 1.5, -1.0, -0.2)]
+    loop = Loop(MotionController(MotionControllerConfig(motion=NO_LOOK.motion)))
+    loop.ctrl.set_map(blocks_map(*blocks))
+    loop.ctrl.set_path([(0.0, 0.0), (2.5, 0.0)])
+    closest = closest_pass(loop, blocks, 40.0)
+    assert loop.ctrl.mode == REACHED, loop.out.status
+    assert 0.02 < closest < 0.04, closest
+    assert loop.ctrl.collisions == 0

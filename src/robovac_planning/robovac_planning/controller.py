@@ -46,7 +46,7 @@ from .collision_detector import CollisionDetector, CollisionDetectorConfig
 from .config_space import ConfigurationSpace, PlanningConfigError
 from .motor_control import MotorControlConfig, MotorController
 from .pid import PositionControlConfig, PositionController
-from .safety import SafetyConfig, SafetyLayer, predict_footprint_collision
+from .safety import SafetyConfig, SafetyLayer, clearance_at, predict_footprint_collision
 
 GRAVITY_M_S2 = 9.80665
 
@@ -57,6 +57,8 @@ REACHED = 'reached'
 BACKING_OFF = 'backing_off'
 WAITING_REPLAN = 'waiting_replan'
 FAILED = 'failed'
+PATH_SAMPLE_M = 0.05        # the plan's clearance is sampled this often (one cell)
+NARROW_SLACK_M = 0.01       # a narrow stretch's margin: its clearance less this
 
 
 def _check(name: str, value, kind=float, minimum=0.0, strict=True) -> None:
@@ -77,13 +79,18 @@ def _check(name: str, value, kind=float, minimum=0.0, strict=True) -> None:
 
 @dataclass(frozen=True)
 class PredictConfig:
-    """Arguments of safety.predict_footprint_collision (the seed's 1 s at 20 Hz)."""
+    """Arguments of safety.predict_footprint_collision (the seed's 1 s at 20 Hz), and
+    the margin it keeps: comfort_margin_m, except near a stretch of the plan that
+    passes closer than that to the map's obstacles (a passage), where it is the plan's
+    own clearance there, down to margin_m (MotionController._margin_at)."""
 
     enabled: bool = True
     horizon_s: float = 1.0
     rate_hz: float = 20.0
     margin_m: float = 0.02             # the c-space margin: contact this close counts
     min_time_s: float = 0.25           # contact sooner than this: stop
+    comfort_margin_m: float = 0.05     # ... this one where the plan leaves room for it
+    narrow_lookahead_m: float = 0.6    # plan points this near the robot decide
 
     def __post_init__(self):
         _check('predict.enabled', self.enabled, bool)
@@ -91,6 +98,11 @@ class PredictConfig:
             _check(f'predict.{name}', getattr(self, name))
         _check('predict.margin_m', self.margin_m, strict=False)
         _check('predict.min_time_s', self.min_time_s, strict=False)
+        _check('predict.comfort_margin_m', self.comfort_margin_m, strict=False)
+        _check('predict.narrow_lookahead_m', self.narrow_lookahead_m, strict=False)
+        if self.comfort_margin_m < self.margin_m:
+            raise PlanningConfigError('predict.comfort_margin_m must be at least '
+                                      'predict.margin_m')
         if self.min_time_s >= self.horizon_s:
             raise PlanningConfigError('predict.min_time_s must be below predict.horizon_s')
 
@@ -391,6 +403,15 @@ class CycleOutput:
     dt: float = 0.0
 
 
+def _densify(points, step: float) -> list:
+    """The polyline's vertices plus points at most ``step`` apart along each segment."""
+    out = [tuple(points[0])]
+    for (x0, y0), (x1, y1) in zip(points, points[1:]):
+        n = max(1, math.ceil(math.hypot(x1 - x0, y1 - y0) / step))
+        out.extend((x0 + (x1 - x0) * k / n, y0 + (y1 - y0) * k / n) for k in range(1, n + 1))
+    return out
+
+
 def _finite_pose(pose) -> tuple | None:
     try:
         x, y, th = (float(p) for p in pose)
@@ -434,6 +455,8 @@ class MotionController:
         self.detector = CollisionDetector(config.collision)
         self.impact = ImpactDetector(config.impact, config.motion.nominal_period_s)
         self.cspace: ConfigurationSpace | None = None
+        self._path_points: list = []        # the followed plan, densified to ~one cell
+        self._path_clearance: list | None = None   # ... its clearance on the map it met
         self.mode = IDLE
         self.goal: tuple | None = None
         self.goal_collisions = 0
@@ -720,7 +743,35 @@ class MotionController:
     def _predict(self, pose, v: float, w: float) -> float:
         p = self.config.predict
         return predict_footprint_collision(pose, v, w, self.cspace, p.horizon_s, p.rate_hz,
-                                           p.margin_m, p.min_time_s)
+                                           self._margin_at(pose), p.min_time_s)
+
+    def _margin_at(self, pose) -> float:
+        """The predictive check's margin here: comfort_margin_m, or, within
+        narrow_lookahead_m of a stretch of the plan that passes closer to the map's
+        obstacles than that, the plan's own rim clearance there less 1 cm (down to
+        margin_m). The plan's clearance is taken on the first map the controller holds
+        while following it, so a wall that thickens as the robot nears a passage does
+        not relax the margin further.
+
+        Why: margin_m (2 cm) is what a 0.43 m passage leaves a 0.33 m robot after the
+        map has narrowed it, but the map's 5 cm cells and the estimate's few cm of drift
+        are more than 2 cm. bench-motion's collisions in open space came from exactly
+        that: a corner mapped as the robot rounded it, passed at 4.3 cm by the map and
+        the estimate, was touched (passages run, seed 0, t = 24.9 s)."""
+        p = self.config.predict
+        if p.comfort_margin_m <= p.margin_m or not self._path_points:
+            return p.margin_m
+        if self._path_clearance is None:
+            self._path_clearance = [clearance_at(self.cspace, x, y)
+                                    for x, y in self._path_points]
+        x, y = pose[0], pose[1]
+        reach = p.narrow_lookahead_m ** 2
+        radius = self.cspace.config.robot_radius_m
+        tightest = math.inf
+        for (px, py), c in zip(self._path_points, self._path_clearance):
+            if (px - x) ** 2 + (py - y) ** 2 <= reach and c < tightest:
+                tightest = c
+        return min(p.comfort_margin_m, max(p.margin_m, tightest - radius - NARROW_SLACK_M))
 
     def _dt(self, now: float) -> float:
         m = self.config.motion
@@ -797,6 +848,8 @@ class MotionController:
 
     def _start_following(self, pts) -> None:
         self.position.set_path(pts)
+        self._path_points = _densify(pts, PATH_SAMPLE_M)
+        self._path_clearance = None         # measured on the next map in hand
         self.mode = FOLLOWING
         self.fail_reason = ''
         self._reset_motion_state()

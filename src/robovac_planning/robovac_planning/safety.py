@@ -273,7 +273,7 @@ class SafetyLayer:
         return limit_command(v, omega, sonar_r, sonar_a, cliff_r, cliff_a, self.config)
 
 
-def _clearance_at(cspace: ConfigurationSpace, x: float, y: float) -> float:
+def clearance_at(cspace: ConfigurationSpace, x: float, y: float) -> float:
     """Distance (m) from the point to the nearest occupied cell's face: the clearance
     field (cell centre to occupied centre) interpolated bilinearly at the point, less
     half a cell, since an occupied cell is taken to fill itself. inf off the map
@@ -321,12 +321,12 @@ def time_to_collision(pose, v: float, omega: float, cspace: ConfigurationSpace,
     dt = 1.0 / rate_hz
     steps = max(1, round(horizon_s * rate_hz))
     limit = cspace.config.robot_radius_m + margin_m
-    now = _clearance_at(cspace, x, y)
+    now = clearance_at(cspace, x, y)
     for k in range(1, steps + 1):
         theta += omega * dt                 # eq 3.17, then 3.15-3.16 with the new heading
         x += v * dt * math.cos(theta)
         y += v * dt * math.sin(theta)
-        c = _clearance_at(cspace, x, y)
+        c = clearance_at(cspace, x, y)
         if c < min(limit, now - APPROACH_TOLERANCE_M):
             return k * dt
     return math.inf

@@ -191,8 +191,10 @@ pid_controller:
       enabled: true
       horizon_s: 1.0              # the seed: 1 s ahead at 20 Hz
       rate_hz: 20.0
-      margin_m: 0.02
+      margin_m: 0.02              # the least margin: in a passage the plan threads
       min_time_s: 0.25            # contact sooner than this: stop
+      comfort_margin_m: 0.05      # the margin wherever the plan leaves room for it
+      narrow_lookahead_m: 0.6     # plan points this near the robot decide which
     safety:                       # safety.SafetyConfig: sonar, cliff, silence
       robot_radius_m: 0.165
       stop_distance_m: 0.02       # seed: >= 1 cm before an object
