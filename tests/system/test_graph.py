@@ -223,6 +223,10 @@ def test_the_map_is_published_saved_scored_and_survives_a_restart(wall_run):
             last = np.asarray(grids[-1].data, dtype=np.int8)
             assert last.size == grids[-1].info.width * grids[-1].info.height
             assert set(np.unique(last)) <= set(range(-1, 101))
+            # published every publish_period_s (1 s) of sim time, whatever the run's
+            # real-time factor (the restart leaves one longer gap)
+            stamps = [g.header.stamp.sec + g.header.stamp.nanosec * 1e-9 for g in grids]
+            assert np.median(np.diff(stamps)) == pytest.approx(1.0, abs=0.1), stamps
     finally:
         reader.close()
     # what the killed node had mapped is still in the final map (it resumed from its file)

@@ -1,6 +1,8 @@
 """ROS messages <-> the mapping core's numbers (no node logic here)."""
 from __future__ import annotations
 
+from array import array
+
 import numpy as np
 from nav_msgs.msg import OccupancyGrid
 from robovac_sim.nodes.conversions import stamp_s, time_msg, yaw_of  # noqa: F401 (the node's)
@@ -29,7 +31,7 @@ def occupancy_grid_msg(values: np.ndarray, resolution: float, origin_xy, t: floa
     msg.info.origin.position.x = float(origin_xy[0])
     msg.info.origin.position.y = float(origin_xy[1])
     msg.info.origin.orientation.w = 1.0
-    msg.data = np.ascontiguousarray(values, dtype=np.int8).ravel().tolist()
+    msg.data = array('b', np.ascontiguousarray(values, dtype=np.int8).tobytes())
     return msg
 
 

@@ -66,7 +66,8 @@ PARAMS += [
     Param('load_map', '', 'map_server YAML to start from ("" starts empty)'),
     Param('resume', False, 'start from <map_path>.yaml if it exists (a restarted node)',
           lambda v: isinstance(v, bool), 'true or false'),
-    Param('publish_period_s', 1.0, 'wall s between /map and /coverage_map', positive, '> 0'),
+    Param('publish_period_s', 1.0, 's of the node clock (sim time in simulation) between '
+          '/map and /coverage_map', positive, '> 0'),
     Param('save_period_s', 5.0, 'wall s between saves of map_path', positive, '> 0'),
     Param('diagnostics_period_s', 1.0, 'wall s between /diagnostics', positive, '> 0'),
 ]
@@ -110,8 +111,12 @@ class OccupancyGridNode(Node):
             self.create_subscription(Range, f'/sonar/{name}', self._on_sonar, SENSOR_QOS)
         for name in config.cliff_mounts:
             self.create_subscription(Range, f'/cliff/{name}', self._on_cliff, SENSOR_QOS)
+        # the maps go out on the node's clock: in a lockstep run that is sim time, so the
+        # planner and the controller see a map as old in sim seconds however fast the
+        # machine runs the graph (on wall time it was 3-5 sim s at a real-time factor
+        # of 3-5, and longer on a slower machine)
+        self.create_timer(p['publish_period_s'], self._publish_maps)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(p['publish_period_s'], self._publish_maps, clock=steady)
         self.create_timer(p['diagnostics_period_s'], self._publish_diagnostics, clock=steady)
         if p['map_path']:
             self.create_timer(p['save_period_s'], self.save, clock=steady)

@@ -71,7 +71,7 @@ ukf:
 
 occupancy_grid:
   ros__parameters:
-    publish_period_s: 1.0         # wall s between /map and /coverage_map
+    publish_period_s: 1.0         # s of sim time (ROS time) between /map and /coverage_map
     save_period_s: 5.0            # wall s between saves to map_path (bringup: <run>/map)
     load_map: ''                  # a map_server YAML to start from
     resume: false                 # start from map_path if saved (bringup: true)
