@@ -852,6 +852,33 @@ def test_standing_still_the_zero_rate_update_reads_the_bias_in_a_second():
     assert still.P[V, V] == pytest.approx(plain.P[V, V], rel=0.05)
 
 
+def test_the_zero_rate_update_moves_only_the_rate_and_the_bias():
+    """Standing still says omega = 0, so what the gyro reads is its bias: the zero-rate
+    update is a consider update like the gyro's, moving omega and b_g only. It was a
+    plain one, and the turns before a standstill leave omega correlated with s_g (and
+    the heading), so each standstill that began with the body still creeping (within
+    the 0.03 rad/s gate, the encoders not ticking) taught s_g: on bench-motion's passage
+    run (seed 1) the standstills moved s_g by +0.0045 in 50 s, from the true 0.013 to
+    0.018, and the heading then lost 2 % of every turn (7 degrees in 30 s of looks and
+    back-offs). Replaying that run's bags through both: ATE 4.9 -> 2.6 cm."""
+    held = DoubleUkf(CFG)
+    _warm(held, v=0.0, w=1.0)                   # turning on the spot
+    for _ in range(3):                          # the turn ends; the body creeps on
+        held.fast_step(FAST_DT, 0.0, 0.02)
+    plain = copy.deepcopy(held)
+    plain.consider = ()
+    prior = held.x.copy(), held.P.copy()
+    held._zero_rate()
+    plain._zero_rate()
+    assert np.allclose(held.x[HELD], prior[0][HELD], rtol=0, atol=1e-12)
+    assert abs(plain.x[SG] - prior[0][SG]) > 3e-4           # measured: the plain one, 6.7e-4
+    assert np.allclose(held.x[FREE], plain.x[FREE], rtol=0, atol=1e-12)
+    assert abs(held.x[W]) < 0.2 * abs(prior[0][W])          # omega pinned towards zero
+    assert np.allclose(held.P[np.ix_(HELD, HELD)], prior[1][np.ix_(HELD, HELD)],
+                       rtol=1e-9, atol=1e-13)
+    assert is_spd(held.P)
+
+
 def test_no_zero_rate_update_while_the_gyro_sees_a_turn_the_encoders_missed():
     """A turn starts before the first encoder tick: 'still' wheels with a gyro at 0.3
     rad/s are a slow start, not a bias -- the gate (0.03 rad/s from the bias) skips the
@@ -927,18 +954,21 @@ def _spot_turns(ukf, seconds, gyro_scale=0.02, wheel_scale=-0.003, seed=0):
 def test_turns_on_the_spot_with_the_magnetometer_calibrate_the_gyro_scale():
     """The wheels see only s_g - s_w; turning on the spot, where the field F stands
     still, the magnetometer measures the turn itself (models.py), so s_g comes out
-    absolutely: over 5 seeds, after a minute of turns 0.021-0.023 against the true
-    0.02 (the wheels and the priors alone: 0.027-0.032) and the heading 3-4 degrees
-    off instead of 17-26."""
+    absolutely: over 5 seeds, after a minute of turns 0.0188-0.0196 against the true
+    0.02, and without the magnetometer (the wheels and the priors) 0.0170-0.0175; the
+    heading ends within 3 degrees either way. Before the zero-rate update held the
+    scales (test_the_zero_rate_update_moves_only_the_rate_and_the_bias), the standstills
+    between these turns pumped s_g to 0.027-0.032 without the magnetometer, and the
+    heading ended 17-26 degrees off."""
     mag, plain = DoubleUkf(CFG), DoubleUkf(NO_MAG)
     th = _spot_turns(mag, 60.0)
     _spot_turns(plain, 60.0)
     assert mag.health.mag_updates == 1200 and mag.health.mag_gated == 0
     assert plain.health.mag_updates == 0
-    assert abs(mag.x[SG] - 0.02) < 0.004, mag.x[SG]
-    assert abs(plain.x[SG] - 0.02) > 0.006, plain.x[SG]
-    assert abs(wrap(mag.x[TH] - th)) < math.radians(6.0)
-    assert abs(wrap(plain.x[TH] - th)) > math.radians(12.0)
+    assert abs(mag.x[SG] - 0.02) < 0.002, mag.x[SG]
+    assert abs(plain.x[SG] - 0.02) > abs(mag.x[SG] - 0.02) + 0.001, (plain.x[SG], mag.x[SG])
+    assert abs(wrap(mag.x[TH] - th)) < math.radians(5.0)
+    assert abs(wrap(plain.x[TH] - th)) < math.radians(5.0)
     # the field and the hard iron are found on the way
     assert mag.x[FX] == pytest.approx(13.0, abs=0.5) and mag.x[HX] == pytest.approx(5.0, abs=0.5)
     assert is_spd(mag.P) and mag.health.resets == 0

@@ -232,14 +232,17 @@ class DoubleUkf:
         si = np.linalg.inv(h @ self.P @ h.T + r)
         self.health.standstill_updates += 1
         self._linear_update(h, 0.0 - zero_rate_measurement(self.x), r, si,
-                            'zero angular-rate update')
+                            'zero angular-rate update', self.consider)
 
-    def _linear_update(self, h, y, r, si, where: str) -> None:
+    def _linear_update(self, h, y, r, si, where: str, hold=()) -> None:
         """A Kalman update with Jacobian h, innovation y, noise r and innovation
-        inverse si, in Joseph form; the carried points are moved onto the posterior as
-        after the gyro's update."""
+        inverse si, in Joseph form (right for any gain, so also with the rows of the
+        states in ``hold`` zeroed: a consider update); the carried points are moved onto
+        the posterior as after the gyro's update."""
         prior = (self.x.copy(), self.P.copy())
         k = self.P @ h.T @ si
+        if hold:
+            k[list(hold)] = 0.0
         a = np.eye(len(self.x)) - k @ h
         self.x = state_add(self.x, k @ y)
         p = a @ self.P @ a.T + k @ r @ k.T
