@@ -755,9 +755,9 @@ class MotionController:
 
         Why: margin_m (2 cm) is what a 0.43 m passage leaves a 0.33 m robot after the
         map has narrowed it, but the map's 5 cm cells and the estimate's few cm of drift
-        are more than 2 cm. bench-motion's collisions in open space came from exactly
-        that: a corner mapped as the robot rounded it, passed at 4.3 cm by the map and
-        the estimate, was touched (passages run, seed 0, t = 24.9 s)."""
+        are more than 2 cm. A quick bench-motion run's contact in open space was exactly
+        that: the pen's corner, mapped as the robot rounded it, was passed at 4.3 cm by
+        the map and the estimate and touched in truth (motion_passages seed 0, 24.9 s)."""
         p = self.config.predict
         if p.comfort_margin_m <= p.margin_m or not self._path_points:
             return p.margin_m

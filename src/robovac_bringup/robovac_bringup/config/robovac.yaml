@@ -194,7 +194,7 @@ pid_controller:
       margin_m: 0.02              # the least margin: in a passage the plan threads
       min_time_s: 0.25            # contact sooner than this: stop
       comfort_margin_m: 0.05      # the margin wherever the plan leaves room for it
-      narrow_lookahead_m: 0.6     # plan points this near the robot decide which
+      narrow_lookahead_m: 0.6     # plan points this near say if the robot is in a passage
     safety:                       # safety.SafetyConfig: sonar, cliff, silence
       robot_radius_m: 0.165
       stop_distance_m: 0.02       # seed: >= 1 cm before an object
