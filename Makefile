@@ -54,3 +54,9 @@ bench-mapping: venv
 .PHONY: bench-motion
 bench-motion: venv
 	$(PY) benchmarks/motion.py $(ARGS)
+
+# Cost benchmark: the controller's cycle, the planner's no_path answer and the
+# evaluator's sweep, each next to a baseline measured in the same run (~1 min).
+.PHONY: bench-costs
+bench-costs: venv
+	$(PY) benchmarks/cycle_costs.py $(ARGS)

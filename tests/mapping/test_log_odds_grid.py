@@ -1,7 +1,6 @@
 """The log-odds grid: eq 3.46 arithmetic, clamping, changing its mind, sticky drops, the
 local window, growth that keeps world coordinates, the 0..100 export and its cost."""
 import math
-import time
 
 import numpy as np
 import pytest
@@ -260,13 +259,3 @@ def test_from_occupancy_round_trips_the_export():
     assert np.all(expit(grid.log_odds[occ == 100]) >= 0.65)
 
 
-def test_a_reading_costs_well_under_a_millisecond():
-    grid = LogOddsGrid()
-    for z in (3.99, 1.0):
-        grid.integrate_sonar((0.0, 0.0, 0.785), z, MODEL)      # grow first
-        times = []
-        for _ in range(60):
-            t = time.perf_counter()
-            grid.integrate_sonar((0.0, 0.0, 0.785), z, MODEL)  # the largest window
-            times.append(time.perf_counter() - t)
-        assert np.median(times) < 1e-3, f'z={z}: {np.median(times) * 1e6:.0f} us'

@@ -12,7 +12,6 @@ off) find the walls too (99.7 %) but leave ~1150 phantom obstacle cells on the f
 the arcs of walls seen obliquely, whose echo comes from the cone's rim.
 """
 import math
-import time
 
 import numpy as np
 import pytest
@@ -70,8 +69,6 @@ def map_room(config, noise=0.0, seed=0):
     rng = np.random.default_rng(seed)
     model = SonarInverseModel(config)
     grid = LogOddsGrid()
-    readings = 0
-    spent = 0.0
     for x, y, th in lawn_mower():
         for mx, my, ma in MOUNTS:
             sx = x + mx * math.cos(th) - my * math.sin(th)
@@ -79,11 +76,8 @@ def map_room(config, noise=0.0, seed=0):
             z = cast(sx, sy, th + ma)
             if noise and math.isfinite(z):
                 z += rng.normal(0.0, 0.003 + noise * z)   # the simulator's sonar noise
-            t = time.perf_counter()
             grid.integrate_sonar((sx, sy, th + ma), z, model)
-            spent += time.perf_counter() - t
-            readings += 1
-    return grid, spent / readings
+    return grid
 
 
 def score(grid):
@@ -119,7 +113,7 @@ def consensus_run():
 
 
 def test_every_obstacle_is_a_wall_and_the_walls_are_found(consensus_run):
-    grid, cost = consensus_run
+    grid = consensus_run
     s = score(grid)
     assert s['face_cells'] == 4 * 80
     # Every occupied cell lies within one cell of a wall cell: its centre at most 1.5
@@ -128,11 +122,10 @@ def test_every_obstacle_is_a_wall_and_the_walls_are_found(consensus_run):
     assert s['wall_found'] >= 0.95, s                # measured 0.984
     assert s['floor_free'] >= 0.99, s                # measured 0.9998
     assert s['floor_occupied'] == 0, s
-    assert cost < 1e-3                               # mean per reading, ~0.25 ms here
 
 
 def test_nothing_outside_the_walls_is_called_free(consensus_run):
-    grid, _ = consensus_run
+    grid = consensus_run
     occ = grid.to_occupancy()
     ny, nx = occ.shape
     xs, _ = grid.cell_to_world(np.arange(nx), 0)
@@ -144,7 +137,7 @@ def test_nothing_outside_the_walls_is_called_free(consensus_run):
 
 
 def test_with_the_simulators_range_noise():
-    grid, _ = map_room(SonarModelConfig(), noise=0.01, seed=1)
+    grid = map_room(SonarModelConfig(), noise=0.01, seed=1)
     s = score(grid)
     assert s['worst_occupied_m'] <= 1.5 * RES + 1e-9, s
     assert s['wall_found'] >= 0.95, s                # measured 0.991
@@ -152,8 +145,8 @@ def test_with_the_simulators_range_noise():
 
 
 def test_raw_model_paints_phantom_arcs_consensus_removes_them(consensus_run):
-    raw_grid, _ = map_room(SonarModelConfig(consensus=False, shadow_prob=0.0))
-    raw, cons = score(raw_grid), score(consensus_run[0])
+    raw_grid = map_room(SonarModelConfig(consensus=False, shadow_prob=0.0))
+    raw, cons = score(raw_grid), score(consensus_run)
     assert raw['wall_found'] >= 0.95                 # the walls are there too ...
     assert raw['phantoms'] > 500, raw                # ... and ~1150 phantom cells (measured)
     assert cons['phantoms'] == 0

@@ -280,7 +280,8 @@ def test_probe_round_trip_across_a_wall_the_map_holds_closed(harness):
     assert d['probes'] == '2' and d['probe_marks'] == '1'
 
 
-def test_plan_time_on_a_14_by_14_m_map(harness):
+def test_a_plan_across_a_14_by_14_m_map_reaches_the_goal_and_reports_its_time(harness):
+    # the time itself is a benchmark's (benchmarks/astar.py, benchmarks/cycle_costs.py)
     h = harness()
     rng = np.random.default_rng(2)
     n = 280
@@ -298,17 +299,14 @@ def test_plan_time_on_a_14_by_14_m_map(harness):
     h.send_map(occ, origin=(-7.0, -7.0))
     h.send_pose(-6.3, -6.3)
     h.wait_inputs()
-    t0 = time.perf_counter()
     h.send_goal(6.3, 6.3)
     h.status_matching('PLANNED')
-    h.wait_plans(1)
-    round_trip_ms = (time.perf_counter() - t0) * 1e3
+    path = xy(h.wait_plans(1))
+    assert np.hypot(*(path[-1] - (6.3, 6.3))) < 0.05
+    assert np.hypot(*(path[0] - (-6.3, -6.3))) < 0.3
     h.spin_until(lambda: h.diagnostics and h.diagnostics[-1]['state'] == 'PLANNED', 5,
                  'diagnostics')
-    plan_ms = float(h.diagnostics[-1]['last_plan_ms'])
-    print(f'node plan time on 14 x 14 m at 5 cm: {plan_ms:.0f} ms '
-          f'(goal to /plan received: {round_trip_ms:.0f} ms)')
-    assert plan_ms < 1000.0
+    assert float(h.diagnostics[-1]['last_plan_ms']) > 0.0
 
 
 @pytest.mark.parametrize('name, value, words', [

@@ -7,7 +7,6 @@ inputs, and the cost of one cycle."""
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -508,35 +507,6 @@ def test_configuration_is_validated():
                 lambda: MotionController('config')):
         with pytest.raises(PlanningConfigError):
             bad()
-
-
-def test_one_cycle_costs_well_under_a_millisecond_with_a_14m_map(capsys):
-    res = 0.05
-    occ = np.zeros((280, 280), np.int8)
-    occ[:, :2] = occ[:2, :] = occ[:, -2:] = occ[-2:, :] = OCCUPIED
-    occ[100:104, 40:240] = OCCUPIED
-    occ[np.random.default_rng(0).random(occ.shape) < 0.2] = -1
-    cspace = inflate(occ, GridGeometry(res, -7.0, -7.0))
-    loop = Loop(plant=Plant(pose=(-6.0, -6.0, 0.0)))
-    loop.ctrl.set_map(cspace)
-    loop.ctrl.set_path([(-6.0, -6.0), (6.0, -6.0), (6.0, 6.0)])
-    loop.run(1.0)
-    times = []
-    for _ in range(200):                # Loop.tick, with only the controller's step timed
-        loop.t = round(loop.t + DT, 9)
-        loop.feed_sensors()
-        p = loop.plant
-        loop.ctrl.update_imu(loop.t, p.accel)
-        t0 = time.perf_counter()
-        loop.out = loop.ctrl.step(loop.t, p.pose, (p.wl, p.wr), p.w)
-        times.append(time.perf_counter() - t0)
-        p.step(loop.out.duty)
-    assert loop.out.cmd[0] > 0.1 and loop.out.state == FOLLOWING
-    mean_ms, worst_ms = 1e3 * float(np.mean(times)), 1e3 * float(np.max(times))
-    with capsys.disabled():
-        print(f'\nMotionController.step on a 14 x 14 m map: mean {mean_ms:.3f} ms, '
-              f'max {worst_ms:.3f} ms')
-    assert mean_ms < 5.0 and worst_ms < 50.0
 
 
 def test_held_beside_a_wall_it_turns_to_the_way_out_and_leaves():

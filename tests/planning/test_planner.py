@@ -3,7 +3,6 @@ inflated maps, start and goal snapping, the replan triggers, the rate limit and 
 retry bounds, goal states and the status lines of the motion contract."""
 import math
 import re
-import time
 
 import numpy as np
 import pytest
@@ -216,15 +215,15 @@ def test_goal_snap_prefers_a_cell_the_robot_can_reach_never_through_a_wall():
     assert u.status == 'UNREACHABLE goal=3.000,1.500 reason=no_path'
 
 
-def test_enclosed_goal_is_no_path_quickly_on_a_big_map():
+def test_enclosed_goal_is_no_path_on_a_big_map():
+    # what the connectivity labels save over searching the robot's region to
+    # exhaustion is measured by benchmarks/cycle_costs.py (planner_no_path)
     occ = room(280, 280)
     occ[100:180, 100:102] = occ[100:180, 178:180] = OCCUPIED
     occ[100:102, 100:180] = occ[178:180, 100:180] = OCCUPIED
-    t0 = time.perf_counter()
     _p, u = ready(occ, pose=(1.0, 1.0, 0.0), goal=(7.0, 7.0),
                   config=PlannerConfig(max_probes=0))
     assert u.status == 'UNREACHABLE goal=7.000,7.000 reason=no_path'
-    assert time.perf_counter() - t0 < 1.0
 
 
 def test_collision_marks_are_occupied_discs_the_path_keeps_clear_of():

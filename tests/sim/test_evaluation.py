@@ -2,7 +2,6 @@
 
 import json
 import math
-import time
 
 import numpy as np
 import pytest
@@ -201,15 +200,14 @@ def test_nothing_is_swept_with_the_vacuum_off():
     assert raster.area_m2(half) == pytest.approx(1.0 * B, rel=0.03)
 
 
-def test_hundred_thousand_samples_in_a_few_seconds():
+def test_hundred_thousand_samples_sweep_the_floor():
+    # their cost is measured by benchmarks/cycle_costs.py (evaluator_swept)
     raster = FloorRaster(room())
     t = np.arange(100_000) / 20.0
     xs = 2.0 + 1.5 * np.cos(0.2 * t)
     ys = 1.5 + 1.2 * np.sin(0.23 * t)
     yaws = np.arctan2(np.gradient(ys), np.gradient(xs))
-    started = time.perf_counter()
     swept = swept_mask(raster, xs, ys, yaws, np.ones_like(xs), B)
-    assert time.perf_counter() - started < 5.0
     assert swept.any()
 
 

@@ -1,0 +1,178 @@
+"""Cost benchmark: the per-call cost of the stack's hot paths, each next to a baseline
+measured in the same run.
+
+    .venv/bin/python benchmarks/cycle_costs.py [--repeat 200] [--out out/bench/costs]
+
+* ``controller``: one MotionController.step (the lockstep tick's whole cycle: PID,
+  the predictive footprint check on the map, the safety layer, the motor loop) while
+  following a 24 m path across a 14 x 14 m map at 5 cm, against the same cycle with
+  the predictive check off (what the map check costs). The budget is the tick: 50 ms.
+* ``planner_no_path``: GoalPlanner's answer to a goal enclosed by walls on a 14 x 14 m
+  map (connectivity labels say no_path before any search), against A* on the same
+  cost grid searching the robot's whole region to exhaustion (what the labels save).
+* ``evaluator_swept``: the evaluator's brush sweep over 100 000 poses (5000 s of a run
+  at 20 Hz), against the sim time those poses span.
+
+Median, 90th percentile and worst wall time per call; the cost of the sonar's map update
+per reading is in benchmarks/mapping.py, A* against pyastar2d in benchmarks/astar.py.
+Writes <out>/results.json and prints a table. These numbers replace the timed asserts
+the unit tests once carried: a test asserts what the code does, a benchmark what it
+costs.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from robovac_planning.astar import Unreachable, astar
+from robovac_planning.config_space import OCCUPIED, GridGeometry, inflate
+from robovac_planning.controller import (
+    MotionController,
+    MotionControllerConfig,
+    PredictConfig,
+)
+from robovac_planning.planner import GoalPlanner, PlannerConfig
+
+DT = 0.05
+
+
+def _stats(times_s) -> dict:
+    ms = sorted(1e3 * t for t in times_s)
+    return {'calls': len(ms), 'median_ms': statistics.median(ms),
+            'p90_ms': ms[int(0.9 * (len(ms) - 1))], 'max_ms': ms[-1]}
+
+
+def _office_map():
+    occ = np.zeros((280, 280), np.int8)
+    occ[:, :2] = occ[:2, :] = occ[:, -2:] = occ[-2:, :] = OCCUPIED
+    occ[100:104, 40:240] = OCCUPIED
+    occ[np.random.default_rng(0).random(occ.shape) < 0.2] = -1
+    return occ, GridGeometry(0.05, -7.0, -7.0)
+
+
+def controller_cycle(repeat: int, predict: bool) -> dict:
+    """Steps of a controller driving a unicycle along the path (the commanded speeds
+    are what the wheels do: the cost is the controller's, not a plant's)."""
+    occ, geo = _office_map()
+    config = MotionControllerConfig(predict=replace(PredictConfig(), enabled=predict))
+    ctrl = MotionController(config)
+    ctrl.set_map(inflate(occ, geo))
+    ctrl.set_path([(-6.0, -6.0), (6.0, -6.0), (6.0, 6.0)])
+    x, y, th, t, v, w = -6.0, -6.0, 0.0, 10.0, 0.0, 0.0
+    times = []
+    for k in range(repeat + 20):
+        t = round(t + DT, 9)
+        for name in ('left', 'center', 'right'):
+            ctrl.update_sonar(name, math.inf, t)
+        for name in ('left', 'right'):
+            ctrl.update_cliff(name, 0.03, t)
+        ctrl.update_imu(t, 0.0)
+        half = 0.235 / 2.0
+        start = time.perf_counter()
+        out = ctrl.step(t, (x, y, th), (v - w * half, v + w * half), w)
+        if k >= 20:                             # the first second starts from rest
+            times.append(time.perf_counter() - start)
+        v, w = out.cmd
+        th += w * DT
+        x += v * DT * math.cos(th)
+        y += v * DT * math.sin(th)
+    return _stats(times)
+
+
+def _enclosed():
+    occ = np.zeros((280, 280), np.int8)
+    occ[:2, :] = occ[-2:, :] = occ[:, :2] = occ[:, -2:] = OCCUPIED
+    occ[100:180, 100:102] = occ[100:180, 178:180] = OCCUPIED
+    occ[100:102, 100:180] = occ[178:180, 100:180] = OCCUPIED
+    return occ, GridGeometry(0.05, 0.0, 0.0)
+
+
+def planner_no_path(repeat: int) -> dict:
+    occ, geo = _enclosed()
+    times = []
+    for _ in range(repeat):
+        p = GoalPlanner(PlannerConfig(max_probes=0))
+        p.update_map(occ, geo, 0.0)
+        p.update_pose(1.0, 1.0, 0.0, 0.0)
+        start = time.perf_counter()
+        p.set_goal(7.0, 7.0, 0.0)
+        update = p.step(0.0)
+        times.append(time.perf_counter() - start)
+        assert update.status.endswith('reason=no_path'), update.status
+    return _stats(times)
+
+
+def astar_exhaustive(repeat: int) -> dict:
+    occ, geo = _enclosed()
+    cost = inflate(occ, geo).cost
+    start, goal = geo.world_to_cell(1.0, 1.0), geo.world_to_cell(7.0, 7.0)
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        try:
+            astar(cost, start, goal)
+        except Unreachable:
+            pass
+        times.append(time.perf_counter() - t0)
+    return _stats(times)
+
+
+def evaluator_swept(repeat: int) -> dict:
+    from robovac_sim.evaluation import FloorRaster, swept_mask
+    from robovac_sim.world_spec import load_world
+    world = load_world(Path(__file__).parent / 'worlds' / 'motion_passages.yaml')
+    raster = FloorRaster(world)
+    t = np.arange(100_000) * DT
+    xs = 3.0 + 2.5 * np.cos(0.2 * t)
+    ys = 2.0 + 1.5 * np.sin(0.23 * t)
+    yaws = np.arctan2(np.gradient(ys), np.gradient(xs))
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        swept_mask(raster, xs, ys, yaws, np.ones_like(xs), 0.24)
+        times.append(time.perf_counter() - t0)
+    return _stats(times)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--repeat', type=int, default=200, help='controller cycles timed')
+    ap.add_argument('--out', default='out/bench/costs')
+    args = ap.parse_args(argv)
+    few = max(3, args.repeat // 40)
+    rows = [
+        ('controller', 'step, predictive check on', controller_cycle(args.repeat, True),
+         'step, predictive check off', controller_cycle(args.repeat, False)),
+        ('planner_no_path', 'GoalPlanner, connectivity labels', planner_no_path(few),
+         'A* to exhaustion, same grid', astar_exhaustive(few)),
+    ]
+    try:
+        rows.append(('evaluator_swept', 'swept_mask, 100k poses', evaluator_swept(3), None,
+                     {'median_ms': 100_000 * DT * 1e3}))
+    except ImportError as err:     # pragma: no cover - the simulator package is optional
+        print(f'evaluator_swept skipped: {err}')
+    results = {}
+    print(f"{'case':16} {'measured':34} {'median ms':>10} {'p90 ms':>9} {'max ms':>9}   "
+          f"{'baseline':30} {'median ms':>10}")
+    for case, what, stats, base_what, base in rows:
+        base_what = base_what or 'the sim time those poses span'
+        print(f"{case:16} {what:34} {stats['median_ms']:10.3f} {stats['p90_ms']:9.3f} "
+              f"{stats['max_ms']:9.3f}   {base_what:30} {base['median_ms']:10.3f}")
+        results[case] = {'measured': what, **stats, 'baseline': base_what,
+                         'baseline_stats': base,
+                         'ratio_to_baseline': stats['median_ms'] / base['median_ms']}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'results.json').write_text(json.dumps(results, indent=1))
+    print(f'results in {out / "results.json"}')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
