@@ -7,6 +7,8 @@ measured in the same run.
   the predictive footprint check on the map, the safety layer, the motor loop) while
   following a 24 m path across a 14 x 14 m map at 5 cm, against the same cycle with
   the predictive check off (what the map check costs). The budget is the tick: 50 ms.
+* ``planner_plan``: GoalPlanner's whole plan across that map (padding, inflation,
+  labels, coarse-to-fine A*, smoothing), against astar.plan alone on its cost grid.
 * ``planner_no_path``: GoalPlanner's answer to a goal enclosed by walls on a 14 x 14 m
   map (connectivity labels say no_path before any search), against A* on the same
   cost grid searching the robot's whole region to exhaustion (what the labels save).
@@ -31,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 from robovac_planning.astar import Unreachable, astar
+from robovac_planning.astar import plan as astar_plan
 from robovac_planning.config_space import OCCUPIED, GridGeometry, inflate
 from robovac_planning.controller import (
     MotionController,
@@ -82,6 +85,35 @@ def controller_cycle(repeat: int, predict: bool) -> dict:
         th += w * DT
         x += v * DT * math.cos(th)
         y += v * DT * math.sin(th)
+    return _stats(times)
+
+
+def planner_plan(repeat: int) -> dict:
+    """The whole plan across the office map: padding, inflation, labels, coarse-to-fine
+    A*, smoothing."""
+    occ, geo = _office_map()
+    times = []
+    for _ in range(repeat):
+        p = GoalPlanner(PlannerConfig())
+        p.update_map(occ, geo, 0.0)
+        p.update_pose(-6.0, -6.0, 0.0, 0.0)
+        start = time.perf_counter()
+        p.set_goal(6.0, 6.0, 0.0)
+        update = p.step(0.0)
+        times.append(time.perf_counter() - start)
+        assert update.status.startswith('PLANNED'), update.status
+    return _stats(times)
+
+
+def astar_plan_alone(repeat: int) -> dict:
+    occ, geo = _office_map()
+    cost = inflate(occ, geo).cost
+    start, goal = geo.world_to_cell(-6.0, -6.0), geo.world_to_cell(6.0, 6.0)
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        astar_plan(cost, start, goal)
+        times.append(time.perf_counter() - t0)
     return _stats(times)
 
 
@@ -149,6 +181,8 @@ def main(argv=None) -> int:
     rows = [
         ('controller', 'step, predictive check on', controller_cycle(args.repeat, True),
          'step, predictive check off', controller_cycle(args.repeat, False)),
+        ('planner_plan', 'GoalPlanner, the whole plan', planner_plan(few),
+         'astar.plan alone, same grid', astar_plan_alone(few)),
         ('planner_no_path', 'GoalPlanner, connectivity labels', planner_no_path(few),
          'A* to exhaustion, same grid', astar_exhaustive(few)),
     ]

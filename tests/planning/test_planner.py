@@ -500,11 +500,11 @@ def furnished_14m(rng):
     return occ
 
 
-def test_plan_time_on_a_14_m_square_map():
-    """200 m^2 at 5 cm: the whole plan (padding, inflation, coarse-to-fine A*,
-    smoothing) must stay far below a second."""
+def test_plans_on_a_furnished_14_m_square_map_keep_clear():
+    """200 m^2 at 5 cm, furniture and an unexplored corner: the whole plan (padding,
+    inflation, coarse-to-fine A*, smoothing) finds the way and keeps clear of every
+    obstacle (its time is benchmarks/cycle_costs.py's planner_plan)."""
     geo = GridGeometry(RES, -7.0, -7.0)
-    times = []
     for seed in (1, 2, 4):                  # furniture leaves start and goal connected
         occ = furnished_14m(np.random.default_rng(seed))
         occ[8:22, 8:22] = occ[258:272, 258:272] = 0       # keep start and goal clear
@@ -514,10 +514,7 @@ def test_plan_time_on_a_14_m_square_map():
         p.set_goal(6.3, 6.3, 0.0)
         u = p.step(0.0)
         assert check_status(u.status) == 'PLANNED'
-        times.append(p.last_result.plan_time_ms)
         assert_path_clear(p, u.path)
-    print(f'plan times on 14 x 14 m at 5 cm: {", ".join(f"{t:.0f}" for t in times)} ms')
-    assert max(times) < 1000.0
 
 
 # ------------------------------------------------------------------------ probing
