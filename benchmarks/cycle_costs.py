@@ -88,33 +88,47 @@ def controller_cycle(repeat: int, predict: bool) -> dict:
     return _stats(times)
 
 
-def planner_plan(repeat: int) -> dict:
-    """The whole plan across the office map: padding, inflation, labels, coarse-to-fine
-    A*, smoothing."""
-    occ, geo = _office_map()
-    times = []
-    for _ in range(repeat):
-        p = GoalPlanner(PlannerConfig())
-        p.update_map(occ, geo, 0.0)
-        p.update_pose(-6.0, -6.0, 0.0, 0.0)
-        start = time.perf_counter()
-        p.set_goal(6.0, 6.0, 0.0)
-        update = p.step(0.0)
-        times.append(time.perf_counter() - start)
-        assert update.status.startswith('PLANNED'), update.status
-    return _stats(times)
-
-
-def astar_plan_alone(repeat: int) -> dict:
-    occ, geo = _office_map()
-    cost = inflate(occ, geo).cost
-    start, goal = geo.world_to_cell(-6.0, -6.0), geo.world_to_cell(6.0, 6.0)
+def _time_calls(call, repeat: int) -> dict:
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        astar_plan(cost, start, goal)
+        call()
         times.append(time.perf_counter() - t0)
     return _stats(times)
+
+
+def _planner_answer(repeat: int, world, start, goal, config: PlannerConfig,
+                    expect: str) -> dict:
+    """GoalPlanner from a new goal to its answer (the map and the pose given before the
+    clock starts); the answer's status must contain ``expect``."""
+    occ, geo = world
+    times = []
+    for _ in range(repeat):
+        p = GoalPlanner(config)
+        p.update_map(occ, geo, 0.0)
+        p.update_pose(*start, 0.0, 0.0)
+        t0 = time.perf_counter()
+        p.set_goal(*goal, 0.0)
+        update = p.step(0.0)
+        times.append(time.perf_counter() - t0)
+        assert expect in update.status, update.status
+    return _stats(times)
+
+
+def _search_alone(repeat: int, world, start, goal, search, unreachable_ok=False) -> dict:
+    """``search(cost, start_cell, goal_cell)`` on the map's default cost grid."""
+    occ, geo = world
+    cost = inflate(occ, geo).cost
+    s, g = geo.world_to_cell(*start), geo.world_to_cell(*goal)
+
+    def call():
+        try:
+            search(cost, s, g)
+        except Unreachable:
+            if not unreachable_ok:
+                raise
+
+    return _time_calls(call, repeat)
 
 
 def _enclosed():
@@ -125,34 +139,25 @@ def _enclosed():
     return occ, GridGeometry(0.05, 0.0, 0.0)
 
 
+def planner_plan(repeat: int) -> dict:
+    """The whole plan across the office map: padding, inflation, labels, coarse-to-fine
+    A*, smoothing."""
+    return _planner_answer(repeat, _office_map(), (-6.0, -6.0), (6.0, 6.0), PlannerConfig(),
+                           'PLANNED')
+
+
+def astar_plan_alone(repeat: int) -> dict:
+    return _search_alone(repeat, _office_map(), (-6.0, -6.0), (6.0, 6.0), astar_plan)
+
+
 def planner_no_path(repeat: int) -> dict:
-    occ, geo = _enclosed()
-    times = []
-    for _ in range(repeat):
-        p = GoalPlanner(PlannerConfig(max_probes=0))
-        p.update_map(occ, geo, 0.0)
-        p.update_pose(1.0, 1.0, 0.0, 0.0)
-        start = time.perf_counter()
-        p.set_goal(7.0, 7.0, 0.0)
-        update = p.step(0.0)
-        times.append(time.perf_counter() - start)
-        assert update.status.endswith('reason=no_path'), update.status
-    return _stats(times)
+    return _planner_answer(repeat, _enclosed(), (1.0, 1.0), (7.0, 7.0),
+                           PlannerConfig(max_probes=0), 'reason=no_path')
 
 
 def astar_exhaustive(repeat: int) -> dict:
-    occ, geo = _enclosed()
-    cost = inflate(occ, geo).cost
-    start, goal = geo.world_to_cell(1.0, 1.0), geo.world_to_cell(7.0, 7.0)
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        try:
-            astar(cost, start, goal)
-        except Unreachable:
-            pass
-        times.append(time.perf_counter() - t0)
-    return _stats(times)
+    return _search_alone(repeat, _enclosed(), (1.0, 1.0), (7.0, 7.0), astar,
+                         unreachable_ok=True)
 
 
 def evaluator_swept(repeat: int) -> dict:
@@ -164,12 +169,8 @@ def evaluator_swept(repeat: int) -> dict:
     xs = 3.0 + 2.5 * np.cos(0.2 * t)
     ys = 2.0 + 1.5 * np.sin(0.23 * t)
     yaws = np.arctan2(np.gradient(ys), np.gradient(xs))
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        swept_mask(raster, xs, ys, yaws, np.ones_like(xs), 0.24)
-        times.append(time.perf_counter() - t0)
-    return _stats(times)
+    return _time_calls(lambda: swept_mask(raster, xs, ys, yaws, np.ones_like(xs), 0.24),
+                       repeat)
 
 
 def main(argv=None) -> int:

@@ -32,9 +32,10 @@ the contact on /controller/collision); a plan that arrives during the back-off i
 followed once it ends. ``max_collisions`` collisions on the way to one goal, or no
 new plan within ``replan_timeout_s``, fail the goal.
 
-numpy-free pure Python on purpose: every quantity is a scalar, and the per-cycle cost
-(well under a millisecond, the predictive check on a 14 x 14 m map included) is
-dominated by the safety layer's small arrays.
+Pure Python in the cycle on purpose: every quantity is a scalar, and the per-cycle cost
+(0.15 ms, the predictive check on a 14 x 14 m map included: make bench-costs) is
+dominated by the safety layer's small arrays; a new plan is densified once, with
+path_smoothing.densify.
 """
 from __future__ import annotations
 
@@ -45,6 +46,7 @@ from dataclasses import dataclass, field
 from .collision_detector import CollisionDetector, CollisionDetectorConfig
 from .config_space import ConfigurationSpace, PlanningConfigError
 from .motor_control import MotorControlConfig, MotorController
+from .path_smoothing import densify
 from .pid import PositionControlConfig, PositionController
 from .safety import SafetyConfig, SafetyLayer, clearance_at, predict_footprint_collision
 
@@ -403,15 +405,6 @@ class CycleOutput:
     dt: float = 0.0
 
 
-def _densify(points, step: float) -> list:
-    """The polyline's vertices plus points at most ``step`` apart along each segment."""
-    out = [tuple(points[0])]
-    for (x0, y0), (x1, y1) in zip(points, points[1:]):
-        n = max(1, math.ceil(math.hypot(x1 - x0, y1 - y0) / step))
-        out.extend((x0 + (x1 - x0) * k / n, y0 + (y1 - y0) * k / n) for k in range(1, n + 1))
-    return out
-
-
 def _finite_pose(pose) -> tuple | None:
     try:
         x, y, th = (float(p) for p in pose)
@@ -623,13 +616,14 @@ class MotionController:
         # predictive footprint check on the map
         p = self.config.predict
         if p.enabled and self.cspace is not None and pose_ok and (v != 0.0 or w != 0.0):
-            scale = self._predict(pose, v, w)
+            margin = self._margin_at(pose)
+            scale = self._predict(pose, v, w, margin)
             if scale < 1.0:
                 # Slow the forward motion, not the turn: a round robot turning on the
                 # spot brings its rim no nearer to anything, and a robot held still
                 # beside a wall must be able to turn to the way out.
                 reasons.append(f'predict:{scale:.2f}')
-                if self._predict(pose, v * scale, w) >= 1.0:
+                if self._predict(pose, v * scale, w, margin) >= 1.0:
                     v = v * scale
                 else:
                     v = 0.0
@@ -740,10 +734,10 @@ class MotionController:
         self.position.reset_derivatives()
         return None
 
-    def _predict(self, pose, v: float, w: float) -> float:
+    def _predict(self, pose, v: float, w: float, margin: float) -> float:
         p = self.config.predict
         return predict_footprint_collision(pose, v, w, self.cspace, p.horizon_s, p.rate_hz,
-                                           self._margin_at(pose), p.min_time_s)
+                                           margin, p.min_time_s)
 
     def _margin_at(self, pose) -> float:
         """The predictive check's margin here: comfort_margin_m, or, within
@@ -848,7 +842,7 @@ class MotionController:
 
     def _start_following(self, pts) -> None:
         self.position.set_path(pts)
-        self._path_points = _densify(pts, PATH_SAMPLE_M)
+        self._path_points = densify(pts, PATH_SAMPLE_M).tolist()   # once per plan
         self._path_clearance = None         # measured on the next map in hand
         self.mode = FOLLOWING
         self.fail_reason = ''
