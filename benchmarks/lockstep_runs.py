@@ -274,10 +274,14 @@ def to_odom(gt: np.ndarray) -> np.ndarray:
 # ----------------------------------------------------------------------- CLI and output
 
 
-def bench_args(doc: str, default_out: Path, quick_help: str, argv=None):
-    """The benchmarks' common command line: --quick, --out, --replay-only."""
+def bench_args(doc: str, default_out: Path, quick_help: str, argv=None, worlds=()):
+    """The benchmarks' common command line: --quick, --out, --replay-only, and with
+    ``worlds`` given, --world to run only some of them (repeatable)."""
     ap = argparse.ArgumentParser(description=doc.split('\n')[0])
     ap.add_argument('--quick', action='store_true', help=quick_help)
+    if worlds:
+        ap.add_argument('--world', action='append', choices=sorted(worlds),
+                        help='run only this world (repeatable; default: all)')
     ap.add_argument('--out', type=Path, default=default_out)
     ap.add_argument('--replay-only', action='store_true',
                     help='score the run folders already in --out; simulate nothing')

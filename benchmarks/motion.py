@@ -1,6 +1,7 @@
 """Motion benchmark: go-to-goal missions of the whole stack, judged against ground truth.
 
-    .venv/bin/python benchmarks/motion.py [--quick] [--replay-only] [--out out/bench/motion]
+    .venv/bin/python benchmarks/motion.py [--quick] [--world W ...] [--replay-only]
+                                          [--out out/bench/motion]
 
 Each run is one world and one seed (five worlds, two seeds: 40 start/goal pairs):
 ``robovac-bringup --goals`` (lockstep, process per node, bag recorded) starts the
@@ -129,8 +130,8 @@ def draw_goals(world: str, seed: int) -> list[tuple[float, float]]:
     return goals
 
 
-def build_missions(quick: bool) -> list[Mission]:
-    worlds = ['motion_passages'] if quick else list(WORLDS)
+def build_missions(quick: bool, only=None) -> list[Mission]:
+    worlds = ['motion_passages'] if quick else list(only or WORLDS)
     missions = []
     for world in worlds:
         for seed in SEEDS:
@@ -276,9 +277,9 @@ def print_summary(s: dict) -> None:
 
 def main(argv=None) -> int:
     args = bench_args(__doc__, REPO / 'out/bench/motion', 'one world, one run of four goals',
-                      argv)
+                      argv, worlds=WORLDS)
     out = args.out.resolve()
-    missions = build_missions(args.quick)
+    missions = build_missions(args.quick, args.world)
     for m in missions:
         print(f'{m.name}: goals ' + ' '.join(f'({x:.2f},{y:.2f})' for x, y in m.goals))
     records, failed, walls, sim_wall, score_wall = simulate_and_score(
