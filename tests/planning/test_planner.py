@@ -568,6 +568,31 @@ def crossing(path, x0, x1):
     return dense[(dense[:, 0] >= x0) & (dense[:, 0] <= x1)]
 
 
+def test_a_passage_narrowing_by_the_margin_does_not_block_the_path_through_it():
+    p, u = ready(walled(gap_open=True), pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5),
+                 config=PlannerConfig(min_replan_period_s=0.0))
+    assert check_status(u.status) == 'PLANNED' and not p.probing
+    # the next map shows the 0.45 m gap as 7 free cells: the best clearance 0.175 m is
+    # under radius + margin (0.185 m), but the 0.165 m body still fits
+    occ = walled()
+    occ[27:34, 39:41] = 0
+    cs = p.planning_grid([(0.5, 1.5), (3.5, 1.5)])
+    p.update_map(occ, GEO, 1.0)
+    gap = cs.geometry.world_to_cell(2.0, 1.525)
+    assert not np.isfinite(p.planning_grid([(0.5, 1.5), (3.5, 1.5)]).cost[gap])
+    assert p.needs_replan(1.0) is None and p.step(1.0) is None
+    # 6 cells (0.15 m): the body no longer fits by the map, the path is blocked
+    occ[27, 39:41] = OCCUPIED
+    p.update_map(occ, GEO, 2.0)
+    assert p.needs_replan(2.0) == 'path_blocked'
+    # without the hysteresis the 7-cell map had blocked it already
+    p, _ = ready(walled(gap_open=True), pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5),
+                 config=PlannerConfig(min_replan_period_s=0.0, path_hysteresis_m=0.0))
+    occ[27, 39:41] = 0
+    p.update_map(occ, GEO, 1.0)
+    assert p.needs_replan(1.0) == 'path_blocked'
+
+
 def test_probe_crosses_the_closed_gap_straight_when_the_goal_lies_beyond():
     occ = walled()
     p, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5))

@@ -50,6 +50,8 @@ DESCRIPTIONS = {
     'mark_lifetime_s': 'sim s a mark outlives its goal (0: its goal only)',
     'max_marks': 'collision marks kept, oldest dropped first',
     'deviation_m': 'pose farther than this from the path: replan',
+    'path_hysteresis_m': 'a path is blocked where the clearance drops this far below radius + '
+                         'margin',
     'min_replan_period_s': 'sim s between two replans at least',
     'max_replans': 'replans per goal, then UNREACHABLE reason=retries',
     'max_collisions': 'contacts per goal, then UNREACHABLE reason=collisions',

@@ -153,6 +153,9 @@ class PlannerConfig:
     mark_lifetime_s: float = 300.0      # after which a mark of a finished goal is dropped
     max_marks: int = 200
     deviation_m: float = 0.35           # pose farther than this from the path: replan
+    path_hysteresis_m: float = 0.02     # a path is blocked where the clearance drops this
+                                        # far below radius + margin (the margin: the body
+                                        # still fits), see _path_blocked
     min_replan_period_s: float = 1.0    # replans at least this far apart
     max_replans: int = 20               # per goal; then UNREACHABLE reason=retries
     max_collisions: int = 5             # per goal; then UNREACHABLE reason=collisions
@@ -169,7 +172,8 @@ class PlannerConfig:
         for name in ('waypoint_spacing_m', 'pad_margin_m', 'max_grid_m', 'deviation_m'):
             _check(name, getattr(self, name), 'finite and > 0', lambda v: v > 0)
         for name in ('start_snap_m', 'goal_snap_m', 'mark_radius_m', 'mark_lifetime_s',
-                     'min_replan_period_s', 'probe_mark_radius_m', 'goal_confirm_m'):
+                     'min_replan_period_s', 'probe_mark_radius_m', 'goal_confirm_m',
+                     'path_hysteresis_m'):
             _check(name, getattr(self, name), 'finite and >= 0', lambda v: v >= 0)
         for name, low in (('search_factor', 1), ('max_marks', 0), ('max_replans', 0),
                           ('max_collisions', 1), ('max_probes', 0)):
@@ -951,10 +955,15 @@ class GoalPlanner:
         robot itself stands in one (it is backing out of the inflated zone), and so are,
         for a probe path, the cells within PROBE_CROSSING_TOL_M of the believed-occupied
         cells it was planned across (``crossing``, (k, 2) points: the mapper may thicken
-        the wall a cell or two while the robot looks at it)."""
+        the wall a cell or two while the robot looks at it). Cells closed only by the
+        last ``path_hysteresis_m`` of the margin (the robot's body still fits) do not
+        block a path planned through them: a passage the map has just opened flickers
+        by a cell from map to map, and replanning on each flicker sends the robot away
+        from it."""
         geo = cspace.geometry
         cost = cspace.cost
         h, w = cost.shape
+        still_fits = cspace.config.inflation_radius_m - self.config.path_hysteresis_m - 1e-9
         robot = self.pose[:2]
         cells = self._cells_ahead(geo, robot)
         escaping = True
@@ -962,7 +971,8 @@ class GoalPlanner:
             if not (0 <= cy < h and 0 <= cx < w):
                 escaping = False
                 continue                # beyond the map: unknown, nothing new there
-            if math.isfinite(cost[cy, cx]):
+            if math.isfinite(cost[cy, cx]) or (cspace.best_clearance_m[cy, cx] >= still_fits
+                                               and self._closed_by_margin_only(cy, cx)):
                 escaping = False
                 continue
             centre = geo.cell_to_world(cy, cx)
@@ -973,6 +983,15 @@ class GoalPlanner:
                 continue
             return True
         return False
+
+    def _closed_by_margin_only(self, cy: int, cx: int) -> bool:
+        """Is a cell of the cached planning grid that its clearance leaves passable
+        closed by nothing else (an unknown cell with unknown_cost inf is)?"""
+        c = self.config.cspace
+        if math.isfinite(c.unknown_cost):
+            return True
+        v = self._cache_occ[cy, cx]
+        return not (v < 0 or c.free_threshold < v < c.occupied_threshold)
 
 
 def _disc(shape, geo: GridGeometry, x: float, y: float, r: float):

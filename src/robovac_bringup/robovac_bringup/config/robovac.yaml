@@ -130,6 +130,7 @@ astar_planner:
     mark_lifetime_s: 300.0        # sim s a mark outlives its goal (0: its goal only)
     max_marks: 200                # oldest dropped first
     deviation_m: 0.35             # pose farther than this from the path: replan
+    path_hysteresis_m: 0.02       # blocked where clearance < radius + margin - this
     min_replan_period_s: 1.0      # sim s between replans at least
     max_replans: 20               # per goal, then UNREACHABLE reason=retries
     max_collisions: 5             # per goal, then UNREACHABLE reason=collisions
