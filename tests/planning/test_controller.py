@@ -263,6 +263,38 @@ def test_blocked_by_a_sonar_obstacle_after_the_timeout_and_recovers():
     assert out.status == 'FOLLOWING goal=2.000,0.000' and out.cmd[0] > 0.0
 
 
+def test_held_by_a_drop_it_backs_away_once_then_reports_blocked():
+    # a hole's edge at x = 0.5 across the path: both cliff sensors (0.11 m ahead of the
+    # centre) read no floor once past it
+    loop = Loop(MotionController(NO_LOOK))
+    loop.ctrl.set_path([(0.0, 0.0), (2.0, 0.0)])
+    edge, xs = 0.5, []
+    for _ in range(round(9.0 / DT)):
+        over = loop.plant.x + 0.11 > edge
+        loop.cliff = {k: math.inf if over else FLOOR for k in loop.cliff}
+        loop.tick()
+        xs.append(loop.plant.x)
+    xs = np.array(xs)
+    assert xs.max() < edge - 0.05                       # the wheels well short of it
+    retreat = [o for o in loop.log if o.source == 'retreat']
+    assert retreat and all(o.cmd[0] < 0.0 and o.status.startswith('FOLLOWING')
+                           for o in retreat)
+    assert np.max(np.maximum.accumulate(xs) - xs) >= 0.09   # backed away ~0.1 m, once
+    assert loop.ctrl.diagnostics()['drop_retreats'] == 1
+    # the path still leads over the edge: held there again, then BLOCKED for the planner
+    assert loop.out.status == 'BLOCKED goal=2.000,0.000'
+    # off: it stays at the edge (held, BLOCKED) without moving back
+    loop = Loop(MotionController(MotionControllerConfig(
+        motion=MotionConfig(look_after_s=0.0, standstill_every_s=0.0, drop_retreat_m=0.0))))
+    loop.ctrl.set_path([(0.0, 0.0), (2.0, 0.0)])
+    for _ in range(round(9.0 / DT)):
+        over = loop.plant.x + 0.11 > edge
+        loop.cliff = {k: math.inf if over else FLOOR for k in loop.cliff}
+        loop.tick()
+    assert not any(o.source == 'retreat' for o in loop.log)
+    assert all(o.cmd[0] >= 0.0 for o in loop.log)
+
+
 # --- collisions and the back-off ----------------------------------------------------------
 
 def drive_into_wall(loop, goal=(3.0, 0.0)):

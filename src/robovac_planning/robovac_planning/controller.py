@@ -32,6 +32,18 @@ the contact on /controller/collision); a plan that arrives during the back-off i
 followed once it ends. ``max_collisions`` collisions on the way to one goal, or no
 new plan within ``replan_timeout_s``, fail the goal.
 
+A drop is not a collision, but it can leave the robot just as stuck: once a cliff
+sensor reads the drop, the safety layer refuses every forward motion and every turn
+that swings that sensor forward, and a path that still leads on (the map had the
+hole as floor until the sensor saw it) holds the robot at the edge for good. In a
+bench-motion run of an experimental branch the robot so stood with its right cliff
+sensor over living_room's hole for 20 replans. So when the safety layer has held the
+PID's forward request for a drop for ``drop_retreat_after_s``, the controller
+reverses ``drop_retreat_m`` (at backoff_speed_m_s, within backoff_timeout_s; once
+per plan, and a replan for the same goal does not cut it short); the status stays
+FOLLOWING, and if the path still leads to the edge the robot is held again and
+BLOCKED tells the planner, whose map now has the drop.
+
 Pure Python in the cycle on purpose: every quantity is a scalar, and the per-cycle cost
 (0.15 ms, the predictive check on a 14 x 14 m map included: make bench-costs) is
 dominated by the safety layer's small arrays; a new plan is densified once, with
@@ -175,6 +187,10 @@ class MotionConfig:
     look_rate_rad_s: float = 0.8       # ... at most this fast
     look_dwell_s: float = 0.5          # ... standing this long at each side
     look_again_m: float = 0.1          # look again only this far from the last look
+    drop_retreat_m: float = 0.10       # held by a drop ahead while following: reverse
+                                       # this far, once per plan (0: never), see
+                                       # MotionController
+    drop_retreat_after_s: float = 0.5  # ... after being held this long
 
     def __post_init__(self):
         for name in ('cmd_vel_timeout_s', 'pose_timeout_s', 'blocked_timeout_s',
@@ -184,6 +200,8 @@ class MotionConfig:
                      'look_rate_rad_s', 'look_dwell_s', 'look_again_m'):
             _check(f'motion.{name}', getattr(self, name))
         _check('motion.look_after_s', self.look_after_s, strict=False)
+        _check('motion.drop_retreat_m', self.drop_retreat_m, strict=False)
+        _check('motion.drop_retreat_after_s', self.drop_retreat_after_s, strict=False)
         _check('motion.standstill_every_s', self.standstill_every_s, strict=False)
         _check('motion.max_collisions', self.max_collisions, int, 1, strict=False)
         if self.max_dt_s < self.nominal_period_s:
@@ -388,7 +406,8 @@ class CycleOutput:
     motor controller (after the predictive check and the safety layer). request: the
     controller's own motion request this cycle (the PID's, or the back-off's) for
     /cmd_vel, None when it has none or an external command overrides it. source:
-    'pid', 'backoff', 'external' or 'none'. status: the contract's status line.
+    'pid', 'backoff', 'look', 'retreat', 'external' or 'none'. status: the contract's
+    status line.
     collision_point: (x, y) in odom of a collision declared this cycle, else None.
     reasons: why cmd differs from what was asked (safety reasons, 'predict:<scale>',
     'stale:pose', 'no_pose')."""
@@ -479,6 +498,10 @@ class MotionController:
         self._look: _Look | None = None
         self._looked_at = None              # where the last look was, this goal
         self.looks = 0
+        self._drop_held_since = None        # the PID's forward request held by a drop
+        self._retreat = None                # (start time, start pose or None)
+        self._retreated = False             # ... already, on this plan
+        self.retreats = 0
 
     # --- inputs ---------------------------------------------------------------------------
     def set_path(self, waypoints) -> None:
@@ -507,9 +530,12 @@ class MotionController:
         if self.mode == BACKING_OFF:
             self._pending_path = pts
             return
-        look = self._look if same_goal and self.mode == FOLLOWING else None
+        keep = same_goal and self.mode == FOLLOWING
+        look, retreat = (self._look, self._retreat) if keep else (None, None)
         self._start_following(pts)
         self._look = look                   # a replan does not cut a look short
+        self._retreat = retreat             # ... nor a retreat
+        self._retreated = retreat is not None
 
     def set_map(self, cspace: ConfigurationSpace | None) -> None:
         """The configuration space of the latest /map for the predictive check (None:
@@ -582,7 +608,10 @@ class MotionController:
             self._fail('no_replan')
         self._track_standstill(now, left, right)
         look = self._look_request(now, pose) if self.mode == FOLLOWING and pose_ok else None
-        if look is not None:
+        if self._retreat is not None and self.mode == FOLLOWING:
+            request, source = self._retreat_request(now, pose if pose_ok else None)
+            reasons.append('retreat:drop')
+        elif look is not None:
             request, source = (0.0, look), 'look'
             reasons.append('look')
         elif self.mode == FOLLOWING:
@@ -600,7 +629,7 @@ class MotionController:
                     self._last_request = request
             else:
                 source = 'pid'
-        own = request if source in ('pid', 'backoff', 'look') else None
+        own = request if source in ('pid', 'backoff', 'look', 'retreat') else None
 
         # a fresh external command overrides
         ext = self._external
@@ -635,6 +664,7 @@ class MotionController:
         self.impact.record_command(now, cmd[0])
         self._sent = cmd
         self._track_blocked(now, source, request, cmd)
+        self._track_drop(now, source, request, decision, pose if pose_ok else None)
         self._track_look(now, source, request, cmd, pose if pose_ok else None)
         out = self._output(duty, cmd, own, source, tuple(reasons), dt, point, kind)
         return out
@@ -816,16 +846,24 @@ class MotionController:
 
     def _backoff_request(self, now: float, pose):
         m = self.config.motion
-        start_t, start_pose = self._backoff
-        if start_pose is None and pose is not None:
-            self._backoff = (start_t, pose)
-            start_pose = pose
-        moved = 0.0 if (start_pose is None or pose is None) else \
-            math.hypot(pose[0] - start_pose[0], pose[1] - start_pose[1])
-        if moved >= m.backoff_distance_m or now - start_t >= m.backoff_timeout_s:
+        self._backoff, done = self._reverse_progress(self._backoff, now, pose,
+                                                     m.backoff_distance_m)
+        if done:
             self._end_backoff(now)
             return (0.0, 0.0), 'none'
         return (-m.backoff_speed_m_s, 0.0), 'backoff'
+
+    def _reverse_progress(self, started, now: float, pose, distance_m: float):
+        """A reverse that began at ``started`` = (time, pose or None): the same with the
+        start pose filled in from the first pose, and whether it is over (distance_m
+        covered by the pose, or backoff_timeout_s passed)."""
+        start_t, start_pose = started
+        if start_pose is None and pose is not None:
+            started, start_pose = (start_t, pose), pose
+        moved = 0.0 if (start_pose is None or pose is None) else \
+            math.hypot(pose[0] - start_pose[0], pose[1] - start_pose[1])
+        return started, (moved >= distance_m
+                         or now - start_t >= self.config.motion.backoff_timeout_s)
 
     def _end_backoff(self, now: float) -> None:
         self._backoff = None
@@ -839,6 +877,34 @@ class MotionController:
             self._start_following(pts)
         else:
             self.mode, self._waiting_since = WAITING_REPLAN, now
+
+    def _track_drop(self, now: float, source: str, request, decision, pose) -> None:
+        """Start a retreat when the safety layer has held the PID's forward request for a
+        drop for drop_retreat_after_s (once per plan)."""
+        m = self.config.motion
+        held = (self.mode == FOLLOWING and source == 'pid' and request[0] > 0.0
+                and decision.v <= 0.0 and any(r.startswith('drop:') for r in decision.reasons))
+        if not held:
+            self._drop_held_since = None
+            return
+        if self._drop_held_since is None:
+            self._drop_held_since = now
+        if (m.drop_retreat_m > 0.0 and not self._retreated
+                and now - self._drop_held_since >= m.drop_retreat_after_s):
+            self._retreat, self._retreated = (now, pose), True
+            self._drop_held_since = None
+            self.retreats += 1
+
+    def _retreat_request(self, now: float, pose):
+        """Reverse at backoff_speed_m_s until drop_retreat_m is covered (by the pose) or
+        backoff_timeout_s has passed."""
+        m = self.config.motion
+        self._retreat, done = self._reverse_progress(self._retreat, now, pose,
+                                                     m.drop_retreat_m)
+        if done:
+            self._retreat = None
+            return (0.0, 0.0), 'none'
+        return (-m.backoff_speed_m_s, 0.0), 'retreat'
 
     def _start_following(self, pts) -> None:
         self.position.set_path(pts)
@@ -858,6 +924,8 @@ class MotionController:
         self.blocked, self._held_since = False, None
         self._held_forward_since, self._look = None, None
         self._backoff = None
+        self._drop_held_since = self._retreat = None
+        self._retreated = False
         self.detector.reset()
         self.impact.reset()
 
@@ -928,4 +996,5 @@ class MotionController:
             'dt_anomalies': self.dt_anomalies,
             'standstill_pauses': self.pauses,
             'looks': self.looks,
+            'drop_retreats': self.retreats,
         }

@@ -179,6 +179,8 @@ pid_controller:
       look_rate_rad_s: 0.8
       look_dwell_s: 0.5           # ... standing this long at each side
       look_again_m: 0.1           # once per place (and goal)
+      drop_retreat_m: 0.10        # held by a drop ahead: reverse this far, once per plan (0: off)
+      drop_retreat_after_s: 0.5   # ... after being held this long
     position:                     # pid.PositionControlConfig, eqs 3.64-3.69
       distance: {kp: 3.0, ki: 0.1, kd: 0.0, integral_window_s: 1.0}
       heading: {kp: 2.5, ki: 0.5, kd: 0.1, integral_window_s: 1.0}
