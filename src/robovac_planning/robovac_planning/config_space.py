@@ -183,6 +183,13 @@ def _check_occupancy(occupancy) -> np.ndarray:
     return occ
 
 
+def uncertain(occupancy, config: CSpaceConfig = CSpaceConfig()):
+    """Cells (a mask, or a bool for one value) costed as unknown: -1, or a probability
+    between free_threshold and occupied_threshold."""
+    occ = np.asarray(occupancy)
+    return (occ < 0) | ((occ > config.free_threshold) & (occ < config.occupied_threshold))
+
+
 def inflate(occupancy, geometry: GridGeometry = GridGeometry(),
             config: CSpaceConfig = CSpaceConfig()) -> ConfigurationSpace:
     """Occupancy grid -> configuration space (cost grid for A*, clearance)."""
@@ -205,8 +212,7 @@ def inflate(occupancy, geometry: GridGeometry = GridGeometry(),
         clearance = np.full(occ.shape, np.inf)
         best = clearance.copy()
     cost = np.full(occ.shape, float(config.free_cost))
-    uncertain = (occ < 0) | ((occ > config.free_threshold) & ~occupied)
-    cost[uncertain] = config.unknown_cost
+    cost[uncertain(occ, config)] = config.unknown_cost
     radius = config.inflation_radius_m
     if config.soft_cost > 0 and config.soft_range_m > 0:
         ramp = 1.0 - (best - radius) / config.soft_range_m

@@ -115,6 +115,7 @@ from .config_space import (
     PlanningConfigError,
     inflate,
     nearest_passable,
+    uncertain,
 )
 from .path_smoothing import (
     cells_to_points,
@@ -788,7 +789,7 @@ class GoalPlanner:
         cost = cspace.cost.copy()
         zone = ~np.isfinite(cost) & (cspace.best_clearance_m < c.inflation_radius_m - 1e-9)
         if not math.isfinite(c.unknown_cost):
-            zone &= ~((occ < 0) | ((occ > c.free_threshold) & (occ < c.occupied_threshold)))
+            zone &= ~uncertain(occ, c)
         hard = np.zeros(occ.shape, dtype=np.int8)
         self._draw_marks(hard, geo)
         occupied = occ >= c.occupied_threshold
@@ -988,10 +989,7 @@ class GoalPlanner:
         """Is a cell of the cached planning grid that its clearance leaves passable
         closed by nothing else (an unknown cell with unknown_cost inf is)?"""
         c = self.config.cspace
-        if math.isfinite(c.unknown_cost):
-            return True
-        v = self._cache_occ[cy, cx]
-        return not (v < 0 or c.free_threshold < v < c.occupied_threshold)
+        return math.isfinite(c.unknown_cost) or not uncertain(self._cache_occ[cy, cx], c)
 
 
 def _disc(shape, geo: GridGeometry, x: float, y: float, r: float):
