@@ -113,8 +113,9 @@ def test_clamping_at_l_min_and_l_max():
 def test_map_changes_its_mind_when_the_obstacle_goes():
     """A wall at 1 m seen 30 times (clamped at l_max), then gone: readings now reach
     2 m. The old wall cell flips to free after (l_max - logit(0.25)) / 0.4 = 11.5 on-axis
-    readings, the bound the clamp guarantees; without the clamp it would need 64."""
-    grid = LogOddsGrid()
+    readings, the bound the clamp guarantees; without the clamp it would need 64. (The
+    export's confirmation by a near echo is off: this is the log-odds' arithmetic.)"""
+    grid = LogOddsGrid(GridConfig(confirm_range_m=0.0))
     wall = point(POSE, 1.1)
     for _ in range(30):
         grid.integrate_sonar(POSE, 1.0, MODEL)
@@ -129,7 +130,7 @@ def test_map_changes_its_mind_when_the_obstacle_goes():
 
 
 def test_a_free_cell_becomes_occupied_when_an_obstacle_appears():
-    grid = LogOddsGrid()
+    grid = LogOddsGrid(GridConfig(confirm_range_m=0.0))   # the arithmetic, not the export
     for _ in range(20):
         grid.integrate_sonar(POSE, 2.0, MODEL)       # floor seen free out to 2 m
     chair = point(POSE, 1.05)
@@ -228,6 +229,7 @@ def test_to_occupancy_values():
                        origin_xy=(0.0, 0.0))
     grid._l[0, :] = [logit(0.9), logit(0.65), logit(0.5), logit(0.25), logit(0.1)]
     grid._observed[0, :4] = True
+    grid._confirmed[0, :4] = True
     out = grid.to_occupancy()
     assert out.dtype == np.int8
     np.testing.assert_array_equal(out, [[OCCUPIED, OCCUPIED, 50, FREE, UNKNOWN]])

@@ -46,7 +46,7 @@ def test_unknown_sensors_and_bad_values_are_ignored_and_counted():
 
 def test_a_wall_ahead_is_mapped_and_the_brush_sweeps_only_with_the_vacuum_on():
     m = OccupancyMapper()
-    for k in range(30):
+    for k in range(40):                   # from 1.5 m to 0.72 m: a near echo confirms it
         m.on_pose((0.02 * k, 0.0, 0.0), vacuum_on=k >= 15)
         m.on_sonar('center', 1.5 - 0.02 * k, (0.02 * k, 0.0, 0.0))
     occ = m.occupancy()
@@ -125,9 +125,10 @@ def test_a_still_sonar_looking_along_a_wall_does_not_erase_it():
 
 def test_a_still_sonar_still_opens_a_gap_and_a_moving_one_is_no_repeat():
     m = OccupancyMapper()
-    # a "gap" filled by phantom arcs seen from afar: occupied on the axis at 1.0 m
+    # a "gap" filled by phantom arcs: occupied on the axis at 1.0 m (near enough to be
+    # confirmed)
     for _ in range(6):
-        m.on_sonar('center', 1.0 - 0.15, (0.0, 0.0, 0.0))
+        m.on_sonar('center', 1.0 - 0.25, (0.1, 0.0, 0.0))
     assert _at(m, m.occupancy(), 1.0, 0.0) == OCCUPIED
     # then, standing 0.5 m before it, the sonar reads through it (2.5 m): it opens
     for _ in range(30):

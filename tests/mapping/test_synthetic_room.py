@@ -16,7 +16,7 @@ import math
 import numpy as np
 import pytest
 from robovac_mapping.inverse_sonar_model import SonarInverseModel, SonarModelConfig
-from robovac_mapping.log_odds_grid import LogOddsGrid
+from robovac_mapping.log_odds_grid import GridConfig, LogOddsGrid
 
 ROOM = 4.0          # interior [0, 4] x [0, 4]
 WALL = 0.10         # wall thickness
@@ -65,10 +65,10 @@ def lawn_mower(lane=0.3, step=0.03, margin=0.35, turn_steps=7):
     return poses
 
 
-def map_room(config, noise=0.0, seed=0):
+def map_room(config, noise=0.0, seed=0, grid_config=GridConfig()):
     rng = np.random.default_rng(seed)
     model = SonarInverseModel(config)
-    grid = LogOddsGrid()
+    grid = LogOddsGrid(grid_config)
     for x, y, th in lawn_mower():
         for mx, my, ma in MOUNTS:
             sx = x + mx * math.cos(th) - my * math.sin(th)
@@ -145,9 +145,17 @@ def test_with_the_simulators_range_noise():
 
 
 def test_raw_model_paints_phantom_arcs_consensus_removes_them(consensus_run):
-    raw_grid = map_room(SonarModelConfig(consensus=False, shadow_prob=0.0))
-    raw, cons = score(raw_grid), score(consensus_run)
+    """The sonar model's own doing: the export's confirmation by a near echo is off."""
+    unconfirmed = GridConfig(confirm_range_m=0.0)
+    raw_grid = map_room(SonarModelConfig(consensus=False, shadow_prob=0.0),
+                        grid_config=unconfirmed)
+    raw, cons = score(raw_grid), score(map_room(SonarModelConfig(), grid_config=unconfirmed))
     assert raw['wall_found'] >= 0.95                 # the walls are there too ...
     assert raw['phantoms'] > 500, raw                # ... and ~1150 phantom cells (measured)
     assert cons['phantoms'] == 0
     assert raw['floor_free'] < cons['floor_free'] - 0.1
+    # Confirmation alone, on the raw model, exports most phantoms as uncertain: they
+    # are arcs of echoes from afar (measured 246 left).
+    confirmed_raw = score(map_room(SonarModelConfig(consensus=False, shadow_prob=0.0)))
+    assert confirmed_raw['phantoms'] < raw['phantoms'] / 2, (confirmed_raw, raw)
+    assert confirmed_raw['wall_found'] >= 0.95

@@ -19,6 +19,18 @@ with h from inverse_sonar_model.py and l0 the prior's log-odds. Why this shape:
   so every earlier cell keeps its world coordinates.
 * Drops seen by the cliff sensors are occupied and sticky: sonars look over a stair
   edge and would otherwise clear it.
+* Confirmation by a near echo. A sonar places its echo only on an arc z * fov wide
+  (30 degrees: 1.05 m at 2 m), so from afar a doorway and the wall around it give the
+  same reading and eq 3.47 paints the opening shut; no later reading from afar can
+  tell them apart. A cell is exported as occupied only once an echo from nearer than
+  ``confirm_range_m`` put occupied evidence on it (or a cliff sensor marked it);
+  until then it is exported at most as ``unconfirmed_prob``, between the free and the
+  occupied thresholds: the planner costs it as unknown, so a path may still try the
+  opening, and the wall is confirmed once the robot comes that near. The default
+  0.8 m is where the arc (0.42 m) becomes narrower than a passage 10 cm wider than
+  the robot (0.43 m), so an echo that confirms a cell can no longer span such a
+  passage from jamb to jamb. The log-odds themselves are kept whole (consensus and
+  the shadow test read them); only the export waits for the confirmation.
 
 Geometry as nav_msgs/OccupancyGrid: arrays are row-major [row = iy, col = ix], cell
 (0, 0) has its lower-left corner at ``origin`` (odom frame), ``resolution`` metres per
@@ -68,6 +80,9 @@ class GridConfig:
     prior_prob: float = 0.5           # p(m_i) of eq 3.37: nothing known
     occupied_thresh: float = 0.65     # export p >= this as 100 (map_server's default)
     free_thresh: float = 0.25         # export p <= this as 0; between: round(100 p)
+    confirm_range_m: float = 0.8      # occupied is exported only where an echo from nearer
+    #                                   than this gave evidence (0: off, every echo confirms)
+    unconfirmed_prob: float = 0.6     # ... elsewhere at most this (between the thresholds)
 
     def __post_init__(self):
         for name in ('resolution_m', 'initial_width_m', 'initial_height_m', 'growth_chunk_m',
@@ -83,6 +98,13 @@ class GridConfig:
         if not 0.0 < self.free_thresh < self.occupied_thresh < 1.0:
             raise MappingError(f'need 0 < free_thresh < occupied_thresh < 1, got '
                                f'{self.free_thresh}, {self.occupied_thresh}')
+        if not (math.isfinite(self.confirm_range_m) and self.confirm_range_m >= 0.0):
+            raise MappingError(f'confirm_range_m must be finite and >= 0 (0: off), got '
+                               f'{self.confirm_range_m!r}')
+        if not self.free_thresh < self.unconfirmed_prob < self.occupied_thresh:
+            raise MappingError(f'unconfirmed_prob must lie between free_thresh and '
+                               f'occupied_thresh ({self.free_thresh}, {self.occupied_thresh}), '
+                               f'got {self.unconfirmed_prob!r}')
         l0 = float(logit(self.prior_prob))
         if not (math.isfinite(self.l_min) and math.isfinite(self.l_max)
                 and self.l_min < l0 < self.l_max):
@@ -112,6 +134,7 @@ class LogOddsGrid:
         self._l = np.full((ny, nx), self.l0)
         self._observed = np.zeros((ny, nx), dtype=bool)
         self._drop = np.zeros((ny, nx), dtype=bool)
+        self._confirmed = np.zeros((ny, nx), dtype=bool)   # a near echo or a drop
 
     # ------------------------------------------------------------------ geometry
 
@@ -171,6 +194,7 @@ class LogOddsGrid:
         self._l = np.pad(self._l, pad, constant_values=self.l0)
         self._observed = np.pad(self._observed, pad, constant_values=False)
         self._drop = np.pad(self._drop, pad, constant_values=False)
+        self._confirmed = np.pad(self._confirmed, pad, constant_values=False)
         self._shift += (left, bottom)
 
     def _window(self, box):
@@ -219,6 +243,10 @@ class LogOddsGrid:
         window += inc
         np.clip(window, self.config.l_min, self.config.l_max, out=window)
         self._observed[rows, cols] |= touched
+        echo, z_used = model.classify(z)
+        confirm = self.config.confirm_range_m
+        if echo and (confirm <= 0.0 or z_used <= confirm):
+            self._confirmed[rows, cols] |= inc > 0.0
         return rows, cols
 
     def mark_drop(self, x: float, y: float, radius_m: float = 0.0) -> int:
@@ -237,6 +265,7 @@ class LogOddsGrid:
         self._l[rows, cols][mask] = self.config.l_max
         self._drop[rows, cols] |= mask
         self._observed[rows, cols] |= mask
+        self._confirmed[rows, cols] |= mask
         return int(mask.sum())
 
     # ------------------------------------------------------------------ views and export
@@ -261,17 +290,29 @@ class LogOddsGrid:
         view.flags.writeable = False
         return view
 
+    @property
+    def confirmed(self) -> np.ndarray:
+        """Cells a near echo (or a drop) gave occupied evidence (read-only view)."""
+        view = self._confirmed.view()
+        view.flags.writeable = False
+        return view
+
     def probabilities(self) -> np.ndarray:
         """p(m_i) per cell, eq 3.44's inverse; never-observed cells at the prior."""
         return expit(self._l)
 
     def to_occupancy(self) -> np.ndarray:
         """int8 [row = iy, col = ix] as nav_msgs/OccupancyGrid: 100 where p >=
-        occupied_thresh, 0 where p <= free_thresh, round(100 p) between, -1 never seen."""
+        occupied_thresh, 0 where p <= free_thresh, round(100 p) between, -1 never seen;
+        a cell no near echo has confirmed is exported at most as unconfirmed_prob (module
+        docstring)."""
+        c = self.config
         p = expit(self._l)
+        if c.confirm_range_m > 0.0:
+            p = np.where(self._confirmed, p, np.minimum(p, c.unconfirmed_prob))
         out = np.rint(p * 100.0).astype(np.int8)
-        out[p >= self.config.occupied_thresh] = OCCUPIED
-        out[p <= self.config.free_thresh] = FREE
+        out[p >= c.occupied_thresh] = OCCUPIED
+        out[p <= c.free_thresh] = FREE
         out[~self._observed] = UNKNOWN
         return out
 
@@ -303,6 +344,7 @@ class LogOddsGrid:
         grid._l = np.where(known, np.clip(logit(p), config.l_min, config.l_max), grid.l0)
         grid._observed = known
         grid._drop = np.zeros_like(known)
+        grid._confirmed = known.copy()       # the saved export already made the call
         return grid
 
 

@@ -86,6 +86,9 @@ occupancy_grid:
       prior_prob: 0.5
       occupied_thresh: 0.65
       free_thresh: 0.25
+      confirm_range_m: 0.8        # occupied only once an echo from nearer confirmed it: the
+                                  # arc (z * fov) is then narrower than a 0.43 m passage (0: off)
+      unconfirmed_prob: 0.6       # until then exported at most this (uncertain: costed unknown)
     sonar_model:                  # eqs 3.47-3.51
       fov_rad: 0.5236
       min_range_m: 0.02
