@@ -16,7 +16,6 @@ from robovac_planning.config_space import (
     check_cost_grid,
     coarsen,
     inflate,
-    nearest_passable,
 )
 
 RES = 0.05
@@ -168,19 +167,6 @@ def test_geometry_round_trip_and_origin_convention():
     for iy, ix in [(0, 0), (3, 17), (120, 4)]:
         assert geo.world_to_cell(*geo.cell_to_world(iy, ix)) == (iy, ix)
     assert geo.coarsened(3).resolution == pytest.approx(0.15)
-
-
-def test_nearest_passable_for_a_start_inside_the_inflation():
-    occ = np.zeros((30, 30), dtype=np.int8)
-    occ[:, :2] = OCCUPIED
-    cs = inflate(occ, GridGeometry(RES))
-    inside = (15, 3)
-    assert np.isinf(cs.cost[inside])
-    cell = nearest_passable(cs.cost, inside)
-    assert cell[0] == 15 and np.isfinite(cs.cost[cell])
-    assert np.isinf(cs.cost[cell[0], cell[1] - 1])               # the first one out
-    assert nearest_passable(cs.cost, (5, 20)) == (5, 20)
-    assert nearest_passable(np.full((3, 3), np.inf), (1, 1)) is None
 
 
 def test_bad_inputs_raise_the_package_error():

@@ -156,6 +156,35 @@ def test_start_in_the_inflated_zone_snaps_within_bound_else_start_blocked():
     assert u.path is EMPTY_PATH and p.state == UNREACHABLE
 
 
+def test_a_robot_whose_cliff_sensors_marked_a_hole_ahead_plans_away_from_it():
+    """living_room, bench-motion (eb033a6, seed 0): driving at a hole the sonars cannot
+    see, the cliff sensors marked it as the robot crept on, two bars of drop cells from
+    0.18 m behind its centre to 0.12 m ahead, 0.28 m apart. Grown by radius + margin
+    they leave the nearest passable cell 0.3-0.35 m behind the robot: with a 0.3 m snap
+    every later goal was start_blocked and the robot never moved again."""
+    occ = room()
+    x, y = 3.0, 1.5                                   # facing +x, the hole beyond x 3.12
+    for side in (-0.14, 0.14):
+        iy = cell(x, y + side)[0]
+        occ[iy, cell(x - 0.18, 0)[1]:cell(x + 0.12, 0)[1] + 1] = OCCUPIED
+    occ[cell(0, 1.1)[0]:cell(0, 1.9)[0], cell(x + 0.13, 0)[1]:cell(x + 0.6, 0)[1]] = OCCUPIED
+    p, u = ready(occ, pose=(x, y, 0.0), goal=(0.6, 1.5))
+    assert check_status(u.status) == 'PLANNED', u.status
+    r = p.last_result
+    assert 0.3 < r.start_snap_m <= PlannerConfig().start_snap_m
+    # it backs out between the bars: the nearest passable cell alone (0.33 m, to the
+    # north-west) lies across one of them
+    assert u.path[1, 0] < x - 0.1 and abs(u.path[1, 1] - y) < 0.1
+    drops = [c for c in segment_cells(cell(*u.path[0, :2]), cell(*u.path[1, :2]))
+             if occ[c] == OCCUPIED]
+    assert drops == [] or drops == [cell(x, y)]
+    assert_path_clear(p, u.path, skip_first=True)
+    # with the former 0.3 m: start_blocked (the contrast)
+    p, u = ready(occ, pose=(x, y, 0.0), goal=(0.6, 1.5),
+                 config=PlannerConfig(start_snap_m=0.3))
+    assert u.status == 'UNREACHABLE goal=0.600,1.500 reason=start_blocked'
+
+
 def test_goal_too_close_to_an_obstacle_snaps_within_goal_snap_else_goal_blocked():
     occ = room()
     occ[28:32, 58:62] = OCCUPIED            # a 20 cm box at (2.9..3.1, 1.4..1.6)

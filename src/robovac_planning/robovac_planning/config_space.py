@@ -323,21 +323,3 @@ def coarsen(cost_grid, factor: int = DEFAULT_SEARCH_FACTOR) -> CoarseGrid:
     fx = np.arange(cw)[None, :] * factor + bx
     rep = np.where(np.isfinite(block_min), fy * w + fx, -1).astype(np.int64)
     return CoarseGrid(block_min, rep, factor, (h, w))
-
-
-def nearest_passable(cost_grid, cell) -> tuple[int, int] | None:
-    """The passable cell closest to ``cell`` (itself if passable), None if there is none.
-
-    For a start inside the inflated zone (the robot pushed close to a wall): plan from
-    here after backing out, rather than declaring every goal unreachable."""
-    cost = check_cost_grid(cost_grid)
-    iy, ix = int(cell[0]), int(cell[1])
-    if not (0 <= iy < cost.shape[0] and 0 <= ix < cost.shape[1]):
-        raise PlanningConfigError(f'cell {cell} lies outside the {cost.shape} grid')
-    passable = np.isfinite(cost)
-    if passable[iy, ix]:
-        return iy, ix
-    if not passable.any():
-        return None
-    _, (ny, nx) = ndimage.distance_transform_edt(~passable, return_indices=True)
-    return int(ny[iy, ix]), int(nx[iy, ix])

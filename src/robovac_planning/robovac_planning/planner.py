@@ -27,9 +27,9 @@ Planning (``plan``):
    cut an impassable corner), so a goal in another region is ``no_path`` at once
    instead of after exhausting the robot's region.
 4. A start cell inside the inflated zone (the robot ended up close to a wall in the
-   map) is moved to the nearest passable cell (``nearest_passable``) if that lies
-   within ``start_snap_m``; the path then begins at the robot and goes there first.
-   Beyond: ``start_blocked``. A goal cell that is impassable (occupied or inflated)
+   map) is moved to the nearest passable cell within ``start_snap_m`` that a straight
+   line from the robot reaches without crossing an occupied cell; the path then begins
+   at the robot and goes there first. None: ``start_blocked``. A goal cell that is impassable (occupied or inflated)
    moves to the nearest passable cell within ``goal_snap_m``, preferring cells the
    robot can reach and never through an occupied cell (a goal inside a pillar is not
    moved out through its rim); none: ``goal_blocked``. A passable goal cell: the path
@@ -114,7 +114,6 @@ from .config_space import (
     GridGeometry,
     PlanningConfigError,
     inflate,
-    nearest_passable,
     uncertain,
 )
 from .path_smoothing import (
@@ -146,7 +145,8 @@ class PlannerConfig:
 
     search_factor: int = DEFAULT_SEARCH_FACTOR  # astar.plan's coarse grid (15 cm on 5 cm)
     waypoint_spacing_m: float = 0.25    # smooth_path's default: under the robot's diameter
-    start_snap_m: float = 0.3           # a start in the inflated zone moves this far at most
+    start_snap_m: float = 0.5           # a start in the inflated zone moves this far at most
+                                        # (drop marks of a creeping robot reach 0.35 m)
     goal_snap_m: float = 0.2            # an impassable goal moves this far at most
     pad_margin_m: float = 1.0           # unknown cells round start and goal beyond the map
     max_grid_m: float = 40.0            # planning grid side limit (a 5 cm grid of 800^2)
@@ -520,12 +520,12 @@ class GoalPlanner:
         g_cell = geo.world_to_cell(*goal)
         start_snap = 0.0
         if not np.isfinite(cost[s_cell]):
-            s_cell = nearest_passable(cost, s_cell)
-            start_snap = math.inf if s_cell is None else math.dist(start,
-                                                                   geo.cell_to_world(*s_cell))
-            if start_snap > cfg.start_snap_m:
+            s_cell = self._snap_start(cspace, start, s_cell)
+            if s_cell is None:
                 raise Unreachable('start_blocked', f'no passable cell within '
-                                  f'{cfg.start_snap_m} m of the start {_xy(start)}')
+                                  f'{cfg.start_snap_m} m of the start {_xy(start)} that a '
+                                  'straight line reaches without crossing an occupied cell')
+            start_snap = math.dist(start, geo.cell_to_world(*s_cell))
         goal_snap = 0.0
         blocked_from_afar = False
         if not np.isfinite(cost[g_cell]):
@@ -904,6 +904,34 @@ class GoalPlanner:
             if region is not None:
                 sl, disc = region
                 occ[sl][disc] = OCCUPIED
+
+    def _snap_start(self, cspace, start, cell):
+        """Nearest passable cell to the start within start_snap_m that a straight line
+        from the start reaches without crossing an occupied cell (other than the one the
+        robot stands in); None if there is none. The nearest passable cell alone may lie
+        across a line of drop marks: the cliff sensors of a robot creeping at a hole
+        mark a bar on each side of it, and the way out is back between them, not over
+        one."""
+        r = self.config.start_snap_m
+        geo = cspace.geometry
+        res = geo.resolution
+        h, w = cspace.shape
+        occupied = cspace.clearance_m <= 0.0
+        n = math.ceil(r / res) + 1
+        y0, y1 = max(cell[0] - n, 0), min(cell[0] + n + 1, h)
+        x0, x1 = max(cell[1] - n, 0), min(cell[1] + n + 1, w)
+        yy, xx = np.mgrid[y0:y1, x0:x1]
+        d = np.hypot(geo.origin_x + (xx + 0.5) * res - start[0],
+                     geo.origin_y + (yy + 0.5) * res - start[1])
+        ok = cspace.passable[y0:y1, x0:x1] & (d <= r + 1e-9)
+        for k in np.argsort(np.where(ok, d, np.inf), axis=None):
+            iy, ix = np.unravel_index(k, d.shape)
+            if not ok[iy, ix]:
+                break
+            snapped = int(iy + y0), int(ix + x0)
+            if not any(occupied[c] for c in segment_cells(cell, snapped)[1:]):
+                return snapped
+        return None
 
     def _snap_goal(self, cspace, labels, goal, cell, component):
         """Nearest passable cell to the goal point within goal_snap_m that a straight

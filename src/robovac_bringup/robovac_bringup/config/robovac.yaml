@@ -125,7 +125,7 @@ astar_planner:
   ros__parameters:
     search_factor: 3              # astar.plan's coarse blocks: 3 x 5 cm = 15 cm (1..4)
     waypoint_spacing_m: 0.25      # /plan waypoints at most this far apart
-    start_snap_m: 0.3             # start in the inflated zone: nearest passable cell this near
+    start_snap_m: 0.5             # start in the inflated zone: nearest passable cell this near
     goal_snap_m: 0.2              # impassable goal moves this far at most, else goal_blocked
     pad_margin_m: 1.0             # unknown cells round start and goal beyond the map
     max_grid_m: 40.0              # planning grid side limit (cropped round start and goal)
