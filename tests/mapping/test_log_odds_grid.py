@@ -47,6 +47,15 @@ def test_config_rejects_bad_values(field, value):
         GridConfig(**{field: value})
 
 
+@pytest.mark.parametrize('field, value, match', [
+    ('confirm_range_m', -0.1, 'confirm_range_m'), ('confirm_range_m', math.nan, 'confirm_range_m'),
+    ('unconfirmed_prob', 0.7, 'unconfirmed_prob'), ('unconfirmed_prob', 0.2, 'unconfirmed_prob'),
+])
+def test_confirmation_parameters_are_checked_by_name(field, value, match):
+    with pytest.raises(MappingError, match=match):
+        GridConfig(**{field: value})
+
+
 def test_clamps_must_reach_the_export_thresholds():
     with pytest.raises(MappingError, match='l_min/l_max'):
         GridConfig(l_max=0.3)                        # p 0.57 < occupied_thresh 0.65
