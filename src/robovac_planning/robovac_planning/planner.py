@@ -29,11 +29,11 @@ Planning (``plan``):
 4. A start cell inside the inflated zone (the robot ended up close to a wall in the
    map) is moved to the nearest passable cell within ``start_snap_m`` that a straight
    line from the robot reaches without crossing an occupied cell; the path then begins
-   at the robot and goes there first. None: ``start_blocked``. A goal cell that is impassable (occupied or inflated)
-   moves to the nearest passable cell within ``goal_snap_m``, preferring cells the
-   robot can reach and never through an occupied cell (a goal inside a pillar is not
-   moved out through its rim); none: ``goal_blocked``. A passable goal cell: the path
-   ends at the goal point itself.
+   at the robot and goes there first. None: ``start_blocked``. A goal cell that is
+   impassable (occupied or inflated) moves to the nearest passable cell within
+   ``goal_snap_m``, preferring cells the robot can reach and never through an occupied
+   cell (a goal inside a pillar is not moved out through its rim); none:
+   ``goal_blocked``. A passable goal cell: the path ends at the goal point itself.
 5. ``astar.plan`` (coarse-to-fine, seed eqs 3.70-3.71), then
    ``path_smoothing.smooth_path`` (line of sight, never across a dearer cell) and
    ``densify`` to waypoints at most ``waypoint_spacing_m`` apart, each oriented along
@@ -912,23 +912,9 @@ class GoalPlanner:
         across a line of drop marks: the cliff sensors of a robot creeping at a hole
         mark a bar on each side of it, and the way out is back between them, not over
         one."""
-        r = self.config.start_snap_m
-        geo = cspace.geometry
-        res = geo.resolution
-        h, w = cspace.shape
         occupied = cspace.clearance_m <= 0.0
-        n = math.ceil(r / res) + 1
-        y0, y1 = max(cell[0] - n, 0), min(cell[0] + n + 1, h)
-        x0, x1 = max(cell[1] - n, 0), min(cell[1] + n + 1, w)
-        yy, xx = np.mgrid[y0:y1, x0:x1]
-        d = np.hypot(geo.origin_x + (xx + 0.5) * res - start[0],
-                     geo.origin_y + (yy + 0.5) * res - start[1])
-        ok = cspace.passable[y0:y1, x0:x1] & (d <= r + 1e-9)
-        for k in np.argsort(np.where(ok, d, np.inf), axis=None):
-            iy, ix = np.unravel_index(k, d.shape)
-            if not ok[iy, ix]:
-                break
-            snapped = int(iy + y0), int(ix + x0)
+        window = _passable_near(cspace, start, cell, self.config.start_snap_m)
+        for snapped in window:
             if not any(occupied[c] for c in segment_cells(cell, snapped)[1:]):
                 return snapped
         return None
@@ -941,27 +927,12 @@ class GoalPlanner:
         The line test is what tells "too close to a wall" (the goal moves off it) from
         "inside an obstacle": a goal in a pillar, a sofa or a wall's own cells is
         blocked, not moved through the obstacle's rim to the floor beside it."""
-        r = self.config.goal_snap_m
-        geo = cspace.geometry
-        res = geo.resolution
-        h, w = cspace.shape
         occupied = cspace.clearance_m <= 0.0
         if occupied[cell]:
             return None
-        n = math.ceil(r / res) + 1
-        y0, y1 = max(cell[0] - n, 0), min(cell[0] + n + 1, h)
-        x0, x1 = max(cell[1] - n, 0), min(cell[1] + n + 1, w)
-        yy, xx = np.mgrid[y0:y1, x0:x1]
-        d = np.hypot(geo.origin_x + (xx + 0.5) * res - goal[0],
-                     geo.origin_y + (yy + 0.5) * res - goal[1])
-        ok = cspace.passable[y0:y1, x0:x1] & (d <= r + 1e-9)
-        reachable = ok & (labels[y0:y1, x0:x1] == component)
-        for candidates in (reachable, ok):
-            for k in np.argsort(np.where(candidates, d, np.inf), axis=None):
-                iy, ix = np.unravel_index(k, d.shape)
-                if not candidates[iy, ix]:
-                    break
-                snapped = int(iy + y0), int(ix + x0)
+        window = _passable_near(cspace, goal, cell, self.config.goal_snap_m)
+        for candidates in ([c for c in window if labels[c] == component], window):
+            for snapped in candidates:
                 if not any(occupied[c] for c in segment_cells(cell, snapped)):
                     return snapped
         return None
@@ -1036,6 +1007,29 @@ def _disc(shape, geo: GridGeometry, x: float, y: float, r: float):
     if y0 <= cy < y1 and x0 <= cx < x1:
         disc[cy - y0, cx - x0] = True
     return (slice(y0, y1), slice(x0, x1)), disc
+
+
+
+def _passable_near(cspace: ConfigurationSpace, point, cell, radius: float):
+    """The passable cells whose centres lie within ``radius`` of ``point`` (searched in
+    a window round ``cell``), nearest first."""
+    geo = cspace.geometry
+    res = geo.resolution
+    h, w = cspace.shape
+    n = math.ceil(radius / res) + 1
+    y0, y1 = max(cell[0] - n, 0), min(cell[0] + n + 1, h)
+    x0, x1 = max(cell[1] - n, 0), min(cell[1] + n + 1, w)
+    yy, xx = np.mgrid[y0:y1, x0:x1]
+    d = np.hypot(geo.origin_x + (xx + 0.5) * res - point[0],
+                 geo.origin_y + (yy + 0.5) * res - point[1])
+    ok = cspace.passable[y0:y1, x0:x1] & (d <= radius + 1e-9)
+    out = []
+    for k in np.argsort(np.where(ok, d, np.inf), axis=None):
+        iy, ix = np.unravel_index(k, d.shape)
+        if not ok[iy, ix]:
+            break
+        out.append((int(iy + y0), int(ix + x0)))
+    return out
 
 
 def _xy(p) -> str:
