@@ -194,19 +194,37 @@ def test_the_wheels_standing_still_start_the_zero_rate_updates():
     assert run(LocalizationConfig(standstill_s=1.0))[0] == 12      # 1.0 .. 1.55 s
 
 
-def test_sync_carries_the_magnetometer_with_its_imu_sample_and_never_waits_for_it():
-    sync = MeasurementSync()
+def test_sync_carries_the_magnetometer_with_its_imu_sample_and_waits_for_it_while_live():
+    sync = MeasurementSync(mag_wait_s=0.1)
     sync.push('mag', 1.0, (13.0, 2.0))
     sync.push('imu', 1.0, (0.0, 0.0))
     sync.push('wheels', 1.0, (1.0, 1.0))
     assert sync.pop() == [Sample(1.0, (0.0, 0.0), (1.0, 1.0), (13.0, 2.0))]
-    # no reading for a stamp: the sample goes without one, nothing waits
+    # the IMU driver publishes /imu/mag just after /imu/data: a live magnetometer is
+    # waited for, so its reading is fused, not dropped as stale
     sync.push('imu', 1.05, (0.0, 0.0))
     sync.push('wheels', 1.05, (1.0, 1.0))
-    assert sync.pop() == [Sample(1.05, (0.0, 0.0), (1.0, 1.0), None)]
-    # a reading that comes after its stamp was released is stale
-    sync.push('mag', 1.05, (13.0, 2.0))
+    assert sync.pop() == []
+    sync.push('mag', 1.05, (13.5, 2.0))
+    assert sync.pop() == [Sample(1.05, (0.0, 0.0), (1.0, 1.0), (13.5, 2.0))]
+    assert sync.stale == 0
+    # a magnetometer that falls silent holds nothing up for longer than mag_wait_s:
+    # 1.10 waits while the newest reading (1.05) is within 0.1 s of the IMU's ...
+    for t in (1.10, 1.15):
+        sync.push('imu', t, (0.0, 0.0))
+        sync.push('wheels', t, (1.0, 1.0))
+    assert sync.pop() == []
+    sync.push('imu', 1.20, (0.0, 0.0))
+    sync.push('wheels', 1.20, (1.0, 1.0))
+    assert [(s.t, s.mag) for s in sync.pop()] == [(1.10, None), (1.15, None), (1.20, None)]
+    # ... and a reading that comes after its stamp was released is stale
+    sync.push('mag', 1.10, (13.0, 2.0))
     assert sync.stale == 1 and not sync.mag
+    # a robot without a magnetometer never waits
+    bare = MeasurementSync()
+    bare.push('imu', 1.0, (0.0, 0.0))
+    bare.push('wheels', 1.0, (1.0, 1.0))
+    assert bare.pop() == [Sample(1.0, (0.0, 0.0), (1.0, 1.0), None)]
 
 
 def test_double_localizer_through_the_sync_equals_feeding_in_order():

@@ -29,16 +29,23 @@ class Sample:
 
 class MeasurementSync:
     """Release samples in stamp order once both streams have reached that stamp. The
-    magnetometer rides along with the IMU sample of its stamp and is never waited for
-    (a robot without one, or a late reading, only loses that reading)."""
+    magnetometer rides along with the IMU sample of its stamp. It is waited for only
+    while it is live (its newest reading within ``mag_wait_s`` of the IMU's): the IMU
+    driver publishes it just after /imu/data at the same stamp, and without the wait a
+    fifth to a quarter of the readings arrived after their stamp had been released
+    (the ukf node's stale_samples in bench-motion) and were lost, which the offline
+    replay, grouping by stamp, never saw. A robot without one, or a stream that
+    stopped, holds nothing up."""
 
-    def __init__(self, max_lag_s: float = 0.5):
+    def __init__(self, max_lag_s: float = 0.5, mag_wait_s: float = 0.1):
         self.imu: dict[float, tuple] = {}
         self.wheels: dict[float, tuple] = {}
         self.mag: dict[float, tuple] = {}
         self.newest = {'imu': -math.inf, 'wheels': -math.inf}
+        self.newest_mag = -math.inf
         self.released = -math.inf
         self.max_lag_s = max_lag_s
+        self.mag_wait_s = mag_wait_s
         self.stale = 0                  # samples older than one already released
 
     def push(self, stream: str, t: float, value: tuple) -> None:
@@ -48,11 +55,16 @@ class MeasurementSync:
         getattr(self, stream)[t] = value
         if stream in self.newest:
             self.newest[stream] = max(self.newest[stream], t)
+        else:
+            self.newest_mag = max(self.newest_mag, t)
 
     def pop(self) -> list[Sample]:
-        """Samples whose stamp both streams have reached (or that are too old to wait)."""
+        """Samples whose stamp both streams (and a live magnetometer) have reached, or
+        that are too old to wait for."""
         horizon = min(self.newest.values())
         latest = max(self.newest.values())
+        if self.newest_mag >= self.newest['imu'] - self.mag_wait_s:
+            horizon = min(horizon, self.newest_mag)
         ready = sorted(t for t in set(self.imu) | set(self.wheels)
                        if t <= horizon or t < latest - self.max_lag_s)
         out = [Sample(t, self.imu.pop(t, None), self.wheels.pop(t, None), self.mag.pop(t, None))
