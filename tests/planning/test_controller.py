@@ -295,6 +295,33 @@ def test_held_by_a_drop_it_backs_away_once_then_reports_blocked():
     assert all(o.cmd[0] >= 0.0 for o in loop.log)
 
 
+def test_facing_a_drop_with_a_path_back_it_backs_off_and_turns_away():
+    # both cliff sensors over a hole's edge ahead (x = 0.5) and the new path leading
+    # back: the PID asks for a turn on the spot, which swings a sensor forward over the
+    # edge whichever way, so the safety layer refuses it; the retreat makes room
+    edge = 0.5
+
+    def run(config):
+        loop = Loop(MotionController(config), Plant(pose=(0.42, 0.0, 0.0)))
+        loop.ctrl.set_path([(0.42, 0.0), (-1.0, 0.0)])
+        for _ in range(round(12.0 / DT)):
+            p = loop.plant
+            sensors = [(p.x + 0.11 * math.cos(p.th) - s * 0.1175 * math.sin(p.th))
+                       for s in (1, -1)]
+            loop.cliff = {k: math.inf if x > edge else FLOOR
+                          for k, x in zip(('left', 'right'), sensors)}
+            loop.tick()
+        return loop
+
+    loop = run(NO_LOOK)
+    assert any(o.source == 'retreat' for o in loop.log)
+    assert loop.plant.x < -0.5                          # turned round and went
+    # without the retreat it stays at the edge
+    loop = run(MotionControllerConfig(motion=MotionConfig(
+        look_after_s=0.0, standstill_every_s=0.0, drop_retreat_m=0.0)))
+    assert loop.plant.x > 0.3
+
+
 # --- collisions and the back-off ----------------------------------------------------------
 
 def drive_into_wall(loop, goal=(3.0, 0.0)):

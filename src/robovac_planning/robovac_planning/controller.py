@@ -38,7 +38,7 @@ that swings that sensor forward, and a path that still leads on (the map had the
 hole as floor until the sensor saw it) holds the robot at the edge for good. In a
 bench-motion run of an experimental branch the robot so stood with its right cliff
 sensor over living_room's hole for 20 replans. So when the safety layer has held the
-PID's forward request for a drop for ``drop_retreat_after_s``, the controller
+PID's forward request (or its turn) for a drop for ``drop_retreat_after_s``, the controller
 reverses ``drop_retreat_m`` (at backoff_speed_m_s, within backoff_timeout_s; once
 per plan, and a replan for the same goal does not cut it short); the status stays
 FOLLOWING, and if the path still leads to the edge the robot is held again and
@@ -879,11 +879,16 @@ class MotionController:
             self.mode, self._waiting_since = WAITING_REPLAN, now
 
     def _track_drop(self, now: float, source: str, request, decision, pose) -> None:
-        """Start a retreat when the safety layer has held the PID's forward request for a
-        drop for drop_retreat_after_s (once per plan)."""
+        """Start a retreat when the safety layer has held the PID's forward request, or
+        its turn, for a drop for drop_retreat_after_s (once per plan). The turn counts
+        too: a path that leads back from the edge asks first for a turn on the spot,
+        and with both cliff sensors over the edge every turn swings one of them
+        forward (bench-motion, living_room seed 0, 9e1e26f: 20 replans at the hole)."""
         m = self.config.motion
-        held = (self.mode == FOLLOWING and source == 'pid' and request[0] > 0.0
-                and decision.v <= 0.0 and any(r.startswith('drop:') for r in decision.reasons))
+        refused = ((request[0] > 0.0 and decision.v <= 0.0)
+                   or (request[1] != 0.0 and decision.omega == 0.0))
+        held = (self.mode == FOLLOWING and source == 'pid' and refused
+                and any(r.startswith('drop:') for r in decision.reasons))
         if not held:
             self._drop_held_since = None
             return
