@@ -16,24 +16,28 @@ from pathlib import Path
 
 from localization import replay, score
 from lockstep_runs import bag_messages, read_ground_truth, to_odom
-from robovac_localization.conversions import mag_sample
+from robovac_localization.conversions import (
+    imu_sample,
+    mag_sample,
+    stamp_s,
+    wheel_sample,
+)
 from robovac_localization.localizer import MeasurementSync
 
 TOPICS = ('/imu/data', '/imu/mag', '/joint_states')
 
 
 def samples_in_arrival_order(bag: Path, mag_wait_s: float):
+    """The samples MeasurementSync releases when fed the bag in its order, converted as
+    the ukf node converts them; and its count of stale readings."""
     sync, out = MeasurementSync(mag_wait_s=mag_wait_s), []
+    convert = {'/imu/data': ('imu', imu_sample), '/imu/mag': ('mag', mag_sample),
+               '/joint_states': ('wheels', wheel_sample)}
     for topic, _, msg in bag_messages(bag, TOPICS):
-        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        if topic == '/imu/data':
-            sync.push('imu', t, (float(msg.linear_acceleration.x), float(msg.angular_velocity.z)))
-        elif topic == '/imu/mag':
-            sync.push('mag', t, mag_sample(msg))
-        else:
-            names = list(msg.name)
-            sync.push('wheels', t, (float(msg.position[names.index('left_wheel_joint')]),
-                                    float(msg.position[names.index('right_wheel_joint')])))
+        stream, to_sample = convert[topic]
+        value = to_sample(msg)
+        if value is not None:
+            sync.push(stream, stamp_s(msg.header.stamp), value)
         out += sync.pop()
     return out, sync.stale
 

@@ -27,33 +27,15 @@ from pathlib import Path
 
 import numpy as np
 from lockstep_runs import bag_messages, read_ground_truth, to_odom
-from robovac_planning.config_space import CSpaceConfig, GridGeometry, inflate
+from robovac_planning.config_space import (
+    CSpaceConfig,
+    GridGeometry,
+    crossing_clearance,
+    inflate,
+)
 from robovac_sim.evaluation import to_frame
-from scipy import ndimage
 
 PASSAGE_BOX = (2.85, 3.15, 1.05, 1.80)      # motion_passages, world frame
-
-
-def bottleneck_clearance(best: np.ndarray) -> float:
-    """The largest c for which the cells of ``best`` (best clearance per cell, a box
-    cut from the configuration space) at or above c join the first column to the
-    last, 4-connected; 0 if even c = 0 does not (the box is not crossable)."""
-    values = np.unique(best[np.isfinite(best)])
-    if np.isinf(best).any():
-        values = np.append(values, np.inf)
-
-    def crosses(c: float) -> bool:
-        labels, _ = ndimage.label(best >= c)
-        west = set(labels[:, 0][labels[:, 0] > 0])
-        return bool(west & set(labels[:, -1][labels[:, -1] > 0]))
-
-    lo, hi = 0, len(values) - 1                 # bisect on the clearances present
-    if hi < 0 or not crosses(values[0]):
-        return 0.0
-    while lo < hi:
-        mid = (lo + hi + 1) // 2
-        lo, hi = (mid, hi) if crosses(values[mid]) else (lo, mid - 1)
-    return float(values[lo])
 
 
 def box_cells(geo: GridGeometry, shape, box_odom) -> tuple[slice, slice]:
@@ -80,7 +62,7 @@ def scan(folder: Path, box_world, every_map: bool, cspace=CSpaceConfig()) -> dic
         geo = GridGeometry(info.resolution, info.origin.position.x, info.origin.position.y)
         best = inflate(occ, geo, cspace).best_clearance_m
         sy, sx = box_cells(geo, occ.shape, box)
-        value = bottleneck_clearance(best[sy, sx]) if sy.stop > sy.start and \
+        value = crossing_clearance(best[sy, sx]) if sy.stop > sy.start and \
             sx.stop > sx.start else 0.0
         k = min(int(np.searchsorted(gt[:, 0], t)), len(gt) - 1)
         away = math.dist(gt[k, 1:3], centre)

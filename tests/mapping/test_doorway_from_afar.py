@@ -14,8 +14,12 @@ import numpy as np
 import pytest
 from robovac_mapping.inverse_sonar_model import SonarInverseModel, SonarModelConfig
 from robovac_mapping.log_odds_grid import OCCUPIED, GridConfig, LogOddsGrid
-from robovac_planning.config_space import CSpaceConfig, GridGeometry, inflate
-from scipy import ndimage
+from robovac_planning.config_space import (
+    CSpaceConfig,
+    GridGeometry,
+    crossing_clearance,
+    inflate,
+)
 
 WALL_X, WALL_T, HALF_GAP, BACK_X = 2.0, 0.1, 0.215, 3.5
 FOV = 0.5236
@@ -58,13 +62,7 @@ def opening(grid):
     best = inflate(occ, geometry, CSpaceConfig()).best_clearance_m
     (ax, ay), (bx, by) = grid.world_to_cell(WALL_X - 0.3, -0.6), grid.world_to_cell(WALL_X + 0.4, 0.6)
     band = best[int(ay):int(by) + 1, int(ax):int(bx) + 1]
-    lo, hi = 0.0, 0.5
-    for _ in range(20):                      # the largest clearance a crossing can keep
-        mid = (lo + hi) / 2
-        labels, _ = ndimage.label(band >= mid)
-        crosses = set(labels[:, 0][labels[:, 0] > 0]) & set(labels[:, -1][labels[:, -1] > 0])
-        lo, hi = (mid, hi) if crosses else (lo, mid)
-    return cells, lo
+    return cells, crossing_clearance(band)
 
 
 @pytest.mark.parametrize('confirm_range_m', [0.8, 0.0])

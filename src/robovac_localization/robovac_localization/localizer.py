@@ -32,10 +32,10 @@ class MeasurementSync:
     magnetometer rides along with the IMU sample of its stamp. It is waited for only
     while it is live (its newest reading within ``mag_wait_s`` of the IMU's): the IMU
     driver publishes it just after /imu/data at the same stamp, and without the wait a
-    fifth to a quarter of the readings arrived after their stamp had been released
-    (the ukf node's stale_samples in bench-motion) and were lost, which the offline
-    replay, grouping by stamp, never saw. A robot without one, or a stream that
-    stopped, holds nothing up."""
+    reading that arrived after its stamp had been released was lost: 28 % of them by
+    the ukf node's stale_samples in a bench-motion run, which the offline replay,
+    grouping by stamp, never saw (benchmarks/mag_sync_ab.py). A robot without one, or
+    a stream that stopped, holds nothing up."""
 
     def __init__(self, max_lag_s: float = 0.5, mag_wait_s: float = 0.1):
         self.imu: dict[float, tuple] = {}

@@ -223,6 +223,32 @@ def inflate(occupancy, geometry: GridGeometry = GridGeometry(),
     return ConfigurationSpace(cost, clearance, best, geometry, config)
 
 
+def crossing_clearance(best_clearance) -> float:
+    """The largest clearance a path across a box of the configuration space can keep:
+    the largest c for which the cells whose best clearance is at least c join the box's
+    first column to its last (4-connected, as the planner labels its regions); 0 if
+    even c = 0 does not, inf if no obstacle is in reach. ``best_clearance`` is a box
+    cut from ``ConfigurationSpace.best_clearance_m``. A passage is open to the planner
+    where this is at least the inflation radius (a tool for tests and benchmarks)."""
+    best = np.asarray(best_clearance, dtype=float)
+    values = np.unique(best[np.isfinite(best)])
+    if np.isinf(best).any():
+        values = np.append(values, np.inf)
+
+    def crosses(c: float) -> bool:
+        labels, _ = ndimage.label(best >= c)
+        first = set(labels[:, 0][labels[:, 0] > 0])
+        return bool(first & set(labels[:, -1][labels[:, -1] > 0]))
+
+    lo, hi = 0, len(values) - 1                 # bisect on the clearances present
+    if hi < 0 or not crosses(values[0]):
+        return 0.0
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        lo, hi = (mid, hi) if crosses(values[mid]) else (lo, mid - 1)
+    return float(values[lo])
+
+
 def check_cost_grid(cost_grid) -> np.ndarray:
     """A valid cost grid as float64: 2-D, every entry > 0 or +inf (impassable)."""
     cost = np.asarray(cost_grid, dtype=np.float64)

@@ -38,9 +38,10 @@ that swings that sensor forward, and a path that still leads on (the map had the
 hole as floor until the sensor saw it) holds the robot at the edge for good. In a
 bench-motion run of an experimental branch the robot so stood with its right cliff
 sensor over living_room's hole for 20 replans. So when the safety layer has held the
-PID's forward request (or its turn) for a drop for ``drop_retreat_after_s``, the controller
-reverses ``drop_retreat_m`` (at backoff_speed_m_s, within backoff_timeout_s; once
-per plan, and a replan for the same goal does not cut it short); the status stays
+PID's forward request (or its turn) for a drop for ``drop_retreat_after_s``, the
+controller reverses ``drop_retreat_m`` (at backoff_speed_m_s, within
+backoff_timeout_s; once per plan, and a replan for the same goal does not cut it
+short); the status stays
 FOLLOWING, and if the path still leads to the edge the robot is held again and
 BLOCKED tells the planner, whose map now has the drop.
 

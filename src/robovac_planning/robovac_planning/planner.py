@@ -913,8 +913,7 @@ class GoalPlanner:
         mark a bar on each side of it, and the way out is back between them, not over
         one."""
         occupied = cspace.clearance_m <= 0.0
-        window = _passable_near(cspace, start, cell, self.config.start_snap_m)
-        for snapped in window:
+        for snapped in _passable_near(cspace, start, cell, self.config.start_snap_m):
             if not any(occupied[c] for c in segment_cells(cell, snapped)[1:]):
                 return snapped
         return None
@@ -930,8 +929,8 @@ class GoalPlanner:
         occupied = cspace.clearance_m <= 0.0
         if occupied[cell]:
             return None
-        window = _passable_near(cspace, goal, cell, self.config.goal_snap_m)
-        for candidates in ([c for c in window if labels[c] == component], window):
+        nearby = _passable_near(cspace, goal, cell, self.config.goal_snap_m)
+        for candidates in ([c for c in nearby if labels[c] == component], nearby):
             for snapped in candidates:
                 if not any(occupied[c] for c in segment_cells(cell, snapped)):
                     return snapped
@@ -1007,7 +1006,6 @@ def _disc(shape, geo: GridGeometry, x: float, y: float, r: float):
     if y0 <= cy < y1 and x0 <= cx < x1:
         disc[cy - y0, cx - x0] = True
     return (slice(y0, y1), slice(x0, x1)), disc
-
 
 
 def _passable_near(cspace: ConfigurationSpace, point, cell, radius: float):
