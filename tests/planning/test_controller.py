@@ -263,15 +263,26 @@ def test_blocked_by_a_sonar_obstacle_after_the_timeout_and_recovers():
     assert out.status == 'FOLLOWING goal=2.000,0.000' and out.cmd[0] > 0.0
 
 
+NO_RETREAT = MotionControllerConfig(motion=MotionConfig(
+    look_after_s=0.0, standstill_every_s=0.0, drop_retreat_m=0.0))
+
+
+def read_edge(loop, edge):
+    """The cliff sensors (0.11 m ahead, 0.1175 m to each side) read no floor beyond a
+    hole's edge across x = edge."""
+    p = loop.plant
+    for name, side in (('left', 1), ('right', -1)):
+        x = p.x + 0.11 * math.cos(p.th) - side * 0.1175 * math.sin(p.th)
+        loop.cliff[name] = math.inf if x > edge else FLOOR
+
+
 def test_held_by_a_drop_it_backs_away_once_then_reports_blocked():
-    # a hole's edge at x = 0.5 across the path: both cliff sensors (0.11 m ahead of the
-    # centre) read no floor once past it
+    # a hole's edge at x = 0.5 across the path
     loop = Loop(MotionController(NO_LOOK))
     loop.ctrl.set_path([(0.0, 0.0), (2.0, 0.0)])
     edge, xs = 0.5, []
     for _ in range(round(9.0 / DT)):
-        over = loop.plant.x + 0.11 > edge
-        loop.cliff = {k: math.inf if over else FLOOR for k in loop.cliff}
+        read_edge(loop, edge)
         loop.tick()
         xs.append(loop.plant.x)
     xs = np.array(xs)
@@ -284,12 +295,10 @@ def test_held_by_a_drop_it_backs_away_once_then_reports_blocked():
     # the path still leads over the edge: held there again, then BLOCKED for the planner
     assert loop.out.status == 'BLOCKED goal=2.000,0.000'
     # off: it stays at the edge (held, BLOCKED) without moving back
-    loop = Loop(MotionController(MotionControllerConfig(
-        motion=MotionConfig(look_after_s=0.0, standstill_every_s=0.0, drop_retreat_m=0.0))))
+    loop = Loop(MotionController(NO_RETREAT))
     loop.ctrl.set_path([(0.0, 0.0), (2.0, 0.0)])
     for _ in range(round(9.0 / DT)):
-        over = loop.plant.x + 0.11 > edge
-        loop.cliff = {k: math.inf if over else FLOOR for k in loop.cliff}
+        read_edge(loop, edge)
         loop.tick()
     assert not any(o.source == 'retreat' for o in loop.log)
     assert all(o.cmd[0] >= 0.0 for o in loop.log)
@@ -299,17 +308,11 @@ def test_facing_a_drop_with_a_path_back_it_backs_off_and_turns_away():
     # both cliff sensors over a hole's edge ahead (x = 0.5) and the new path leading
     # back: the PID asks for a turn on the spot, which swings a sensor forward over the
     # edge whichever way, so the safety layer refuses it; the retreat makes room
-    edge = 0.5
-
     def run(config):
         loop = Loop(MotionController(config), Plant(pose=(0.42, 0.0, 0.0)))
         loop.ctrl.set_path([(0.42, 0.0), (-1.0, 0.0)])
         for _ in range(round(12.0 / DT)):
-            p = loop.plant
-            sensors = [(p.x + 0.11 * math.cos(p.th) - s * 0.1175 * math.sin(p.th))
-                       for s in (1, -1)]
-            loop.cliff = {k: math.inf if x > edge else FLOOR
-                          for k, x in zip(('left', 'right'), sensors)}
+            read_edge(loop, 0.5)
             loop.tick()
         return loop
 
@@ -317,8 +320,7 @@ def test_facing_a_drop_with_a_path_back_it_backs_off_and_turns_away():
     assert any(o.source == 'retreat' for o in loop.log)
     assert loop.plant.x < -0.5                          # turned round and went
     # without the retreat it stays at the edge
-    loop = run(MotionControllerConfig(motion=MotionConfig(
-        look_after_s=0.0, standstill_every_s=0.0, drop_retreat_m=0.0)))
+    loop = run(NO_RETREAT)
     assert loop.plant.x > 0.3
 
 
