@@ -40,17 +40,23 @@ def _graph_subscriptions(env: dict, timeout_s: float = 20.0) -> dict:
     rclpy.init(context=ctx, domain_id=int(env['ROS_DOMAIN_ID']))
     node = rclpy.create_node('graph_inspector', context=ctx)
     try:
-        result = {}
+        result, previous = {}, {}
 
         def complete():
+            # DDS discovers a node before its endpoints: wait until every node lists
+            # subscriptions (each subscribes to /clock at least) and a second look
+            # finds the same graph (CI once saw the evaluator's /sim/ topics missing)
+            previous.clear()
+            previous.update(result)
             names = node.get_node_names_and_namespaces()
             result.clear()
             for name, ns in names:
                 if name == 'graph_inspector':
                     continue
                 subs = node.get_subscriber_names_and_types_by_node(name, ns)
-                result[name] = [topic for topic, _ in subs]
-            return SIM_NODES <= set(result) and 'bag_recorder' in result
+                result[name] = sorted(topic for topic, _ in subs)
+            return (SIM_NODES <= set(result) and 'bag_recorder' in result
+                    and all(result.values()) and result == previous)
 
         wait_for(complete, timeout_s, 'every node in the graph')
         return dict(result)
