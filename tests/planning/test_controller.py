@@ -797,3 +797,31 @@ def test_through_a_passage_the_plan_threads_it_keeps_the_plan_s_own_margin():
     assert loop.ctrl.mode == REACHED, loop.out.status
     assert 0.02 < closest < 0.04, closest
     assert loop.ctrl.collisions == 0
+
+
+@pytest.mark.parametrize('steer', [True, False])
+def test_in_the_mouth_of_a_passage_heading_at_a_jamb_it_steers_along_and_out(steer):
+    """The mouth of a passage 0.37 m wide in the map (2 cm of rim either side), a wall
+    0.1 m thick, and a path that leaves it obliquely towards its goal: facing along
+    the path, every step forward takes the rim nearer the south jamb than the 2 cm
+    margin. The robot turns to a heading it can creep along, leaves the passage and
+    reaches the goal, its rim never nearer the jambs than 8 mm (it starts 2 cm off the
+    blocks, 1.5 cm in the map's cells, and a rim already inside the margin may run
+    along getting 5 mm closer); without the steer it is held there (BLOCKED), as in
+    bench-motion motion_passages seed 1 at a97030a."""
+    blocks = [(1.0, 1.1, 0.185, 1.0), (1.0, 1.1, -1.0, -0.185)]
+    heading = math.atan2(-0.3, 1.0)
+    predict = PredictConfig() if steer else PredictConfig(steer_max_rad=0.0)
+    loop = Loop(MotionController(MotionControllerConfig(predict=predict, motion=NO_LOOK.motion)),
+                Plant(pose=(1.0, 0.0, heading), noise=0.0))
+    loop.ctrl.set_map(blocks_map(*blocks))
+    loop.ctrl.set_path([(1.0, 0.0), (2.0, -0.3)])
+    closest = closest_pass(loop, blocks, 30.0)
+    if steer:
+        assert loop.ctrl.mode == REACHED, loop.out.status
+        assert closest > 0.008, closest
+        assert any('predict:steer' in out.reasons for out in loop.log)
+    else:
+        assert loop.out.status.startswith('BLOCKED') and loop.plant.x < 1.05, loop.plant.x
+    assert loop.ctrl.collisions == 0
+

@@ -106,6 +106,11 @@ class PredictConfig:
     min_time_s: float = 0.25           # contact sooner than this: stop
     comfort_margin_m: float = 0.05     # ... this one where the plan leaves room for it
     narrow_lookahead_m: float = 0.6    # plan points this near the robot decide
+    steer_max_rad: float = 0.5         # held in a tight spot: look for a clear heading
+    #                                    this far either way (0: off), see _steer_clear
+    steer_step_rad: float = 0.05
+    steer_speed_m_s: float = 0.08      # ... creep along it at this speed
+    steer_turn_rate_rad_s: float = 0.6  # ... after turning to it at this rate
 
     def __post_init__(self):
         _check('predict.enabled', self.enabled, bool)
@@ -115,6 +120,9 @@ class PredictConfig:
         _check('predict.min_time_s', self.min_time_s, strict=False)
         _check('predict.comfort_margin_m', self.comfort_margin_m, strict=False)
         _check('predict.narrow_lookahead_m', self.narrow_lookahead_m, strict=False)
+        _check('predict.steer_max_rad', self.steer_max_rad, strict=False)
+        for name in ('steer_step_rad', 'steer_speed_m_s', 'steer_turn_rate_rad_s'):
+            _check(f'predict.{name}', getattr(self, name))
         if self.comfort_margin_m < self.margin_m:
             raise PlanningConfigError('predict.comfort_margin_m must be at least '
                                       'predict.margin_m')
@@ -657,6 +665,11 @@ class MotionController:
                     v = v * scale
                 else:
                     v = 0.0
+                steer = self._steer_clear(pose, request, v, margin) \
+                    if source == 'pid' else None
+                if steer is not None:
+                    v, w = steer
+                    reasons.append('predict:steer')
         # the sensors have the last word
         decision = self.safety.filter(v, w, now)
         reasons.extend(decision.reasons)
@@ -769,6 +782,40 @@ class MotionController:
         p = self.config.predict
         return predict_footprint_collision(pose, v, w, self.cspace, p.horizon_s, p.rate_hz,
                                            margin, p.min_time_s)
+
+    def _steer_clear(self, pose, request, v: float, margin: float):
+        """(v, omega) that gets a held robot out of a tight spot, or None.
+
+        The PID's forward request was refused while the robot's rim is already within
+        comfort_margin_m of the map's obstacles; its turn, if any, is towards the
+        refused heading. The straight line at the nearest heading within steer_max_rad that
+        the predictive check lets the robot creep along (at steer_speed_m_s, without
+        getting closer to anything) is taken: forward at once if that is the present
+        heading, else a turn on the spot towards it (turning brings a round robot's rim
+        no nearer to anything). Facing a wall there is no such heading, so the robot
+        stays held (and looks, or is BLOCKED) as before.
+
+        Why: bench-motion motion_passages seed 1 (a97030a) held the robot in the
+        mouth of the passage for 20 replans. Its path left the passage obliquely
+        towards the goal (valid on the planner's configuration space, which decides on
+        cell quarter points), the PID faced along it, and every step forward took the
+        rim nearer a jamb than the 2 cm margin; the PID asked for no turn, the check
+        allowed no motion, and each replan gave the same path."""
+        p = self.config.predict
+        if p.steer_max_rad <= 0.0 or request[0] <= 0.0 or v != 0.0:
+            return None
+        x, y, theta = pose[0], pose[1], pose[2]
+        if clearance_at(self.cspace, x, y) - self.cspace.config.robot_radius_m \
+                >= p.comfort_margin_m:
+            return None
+        speed = min(request[0], p.steer_speed_m_s)
+        prefer = 1.0 if request[1] >= 0.0 else -1.0
+        for k in range(int(p.steer_max_rad / p.steer_step_rad + 1e-9) + 1):
+            for sign in ((prefer, -prefer) if k else (0.0,)):
+                heading = theta + sign * k * p.steer_step_rad
+                if self._predict((x, y, heading), speed, 0.0, margin) >= 1.0:
+                    return (speed, 0.0) if k == 0 else (0.0, sign * p.steer_turn_rate_rad_s)
+        return None
 
     def _margin_at(self, pose) -> float:
         """The predictive check's margin here: comfort_margin_m, or, within

@@ -201,6 +201,10 @@ pid_controller:
       min_time_s: 0.25            # contact sooner than this: stop
       comfort_margin_m: 0.05      # the margin wherever the plan leaves room for it
       narrow_lookahead_m: 0.6     # plan points this near say if the robot is in a passage
+      steer_max_rad: 0.5          # held within comfort_margin_m of the map: a clear heading
+      steer_step_rad: 0.05        #   this near (0: off), searched in these steps,
+      steer_speed_m_s: 0.08       #   crept along at this speed
+      steer_turn_rate_rad_s: 0.6  #   after turning to it at this rate
     safety:                       # safety.SafetyConfig: sonar, cliff, silence
       robot_radius_m: 0.165
       stop_distance_m: 0.02       # seed: >= 1 cm before an object
