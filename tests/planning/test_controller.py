@@ -233,7 +233,7 @@ def test_predictive_check_stops_short_of_a_map_wall_looks_then_blocked():
     loop.run(30.0, until=lambda o: o.status.startswith('BLOCKED'))
     assert loop.out.status == 'BLOCKED goal=2.500,0.000'
     rim_gap = 2.0 - (loop.plant.x + RADIUS)
-    assert 0.0 < rim_gap < 0.12, rim_gap            # crept up, then stopped short
+    assert 0.0 < rim_gap < 0.15, rim_gap            # crept up, then stopped short
     assert loop.ctrl.collisions == 0
     # held, it first looked left and right on the spot, once
     assert loop.ctrl.looks == 1
@@ -825,3 +825,19 @@ def test_in_the_mouth_of_a_passage_heading_at_a_jamb_it_steers_along_and_out(ste
         assert loop.out.status.startswith('BLOCKED') and loop.plant.x < 1.05, loop.plant.x
     assert loop.ctrl.collisions == 0
 
+
+def test_a_plan_across_a_mapped_wall_stops_the_comfort_margin_short_of_it():
+    """A plan across cells the map holds occupied (a probe, or a wall mapped across the
+    path) threads no passage: its points inside the wall do not lower the predictive
+    check's margin, so the robot stops comfort_margin_m (5 cm) short of the wall, and
+    its looks on the spot (whose turns drift the centre by millimetres) start there,
+    not 2 cm from it. In bench-motion the robot probing the pen stopped 2 cm from its
+    corner and the looks took the rim to 5.5 mm. The robot is held (and looks) once
+    the check has slowed it below blocked_speed_m_s, about 7 cm before the margin:
+    0.118 m from the wall here, 0.087 m when the approach relaxed the margin to 2.5 cm."""
+    loop = Loop()
+    loop.ctrl.set_map(wall_map(2.0))
+    loop.ctrl.set_path([(0.0, 0.0), (2.5, 0.0)])
+    loop.run(30.0, until=lambda o: 'look' in o.reasons)
+    rim_gap = 2.0 - (loop.plant.x + RADIUS)
+    assert PredictConfig().comfort_margin_m + 0.05 < rim_gap < 0.15, rim_gap

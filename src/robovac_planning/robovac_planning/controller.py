@@ -823,7 +823,14 @@ class MotionController:
         obstacles than that, the plan's own rim clearance there less 1 cm (down to
         margin_m). The plan's clearance is taken on the first map the controller holds
         while following it, so a wall that thickens as the robot nears a passage does
-        not relax the margin further.
+        not relax the margin further. A plan that, within the lookahead, has a point
+        where the body does not fit (a probe plan's crossing of believed-occupied
+        cells, a wall mapped across the path) threads no passage there and relaxes
+        nothing: the robot stops comfort_margin_m in front of the cells, where it looks
+        (its approach, whose clearance falls towards the wall, would otherwise pass for
+        a passage). In a bench-motion run of motion_passages (seed 0) the robot probing
+        the pen stopped 2 cm from its corner, and the looks' turns on the spot, which
+        drift the centre by millimetres, took the rim to 5.5 mm of it.
 
         Why: margin_m (2 cm) is what a 0.43 m passage leaves a 0.33 m robot after the
         map has narrowed it, but the map's 5 cm cells and the estimate's few cm of drift
@@ -841,8 +848,10 @@ class MotionController:
         radius = self.cspace.config.robot_radius_m
         tightest = math.inf
         for (px, py), c in zip(self._path_points, self._path_clearance):
-            if (px - x) ** 2 + (py - y) ** 2 <= reach and c < tightest:
-                tightest = c
+            if (px - x) ** 2 + (py - y) ** 2 <= reach:
+                if c < radius:
+                    return p.comfort_margin_m   # the plan crosses an obstacle: no passage
+                tightest = min(tightest, c)
         return min(p.comfort_margin_m, max(p.margin_m, tightest - radius - NARROW_SLACK_M))
 
     def _dt(self, now: float) -> float:
