@@ -30,6 +30,7 @@ from robovac_localization.models import (
     D_W,
     DIM_X,
     FX,
+    FY,
     HX,
     KW,
     S_WIN,
@@ -993,3 +994,35 @@ def test_a_magnetic_disturbance_is_gated_and_a_nan_reading_dropped():
     moving._draw()
     moving.fast_step(FAST_DT, 0.0, 0.0, False, (18.0, -4.0))
     assert moving.health.mag_updates == 0
+
+
+
+def test_driving_on_fades_the_field_s_ties_to_the_other_states():
+    """Turns on the spot tie the field F of that place to the heading, the scales and
+    the hard iron (each reading is R(theta)^T F + h). F is the field of the place, so
+    driving on, its covariance with every other state fades by exp(-d / L) over the
+    distance d the wheels measure, while its own variance grows as before; with L = 0
+    (the former random walk) the ties stay whole. In a bench-motion passage run they
+    stayed, and the readings 3 m on turned the heading 0.05 rad in one update."""
+    result = {}
+    for length in (0.0, CFG.mag_field_correlation_m):
+        ukf = DoubleUkf(LocalizationConfig(mag_field_correlation_m=length))
+        _spot_turns(ukf, 20.0)
+        before = ukf.P.copy()
+        for _ in range(8):                       # 2 s at 0.25 m/s: 0.5 m
+            for _ in range(K):
+                ukf.fast_step(FAST_DT, 0.0, 0.0, False, None)
+            ukf.slow_step(0.25, float(ukf.x[TH]))
+        assert is_spd(ukf.P) and ukf.health.resets == 0
+        result[length] = (before, ukf.P.copy())
+    fade = math.exp(-0.5 / CFG.mag_field_correlation_m)
+    for length, (before, after) in result.items():
+        tie_before = abs(before[TH, FY]) + abs(before[TH, FX])
+        tie_after = abs(after[TH, FY]) + abs(after[TH, FX])
+        grown = after[FX, FX] - before[FX, FX]
+        assert grown == pytest.approx(0.5 * CFG.mag_field_walk_ut ** 2, rel=0.1)
+        if length == 0.0:
+            assert tie_after == pytest.approx(tie_before, rel=0.15)
+        else:
+            assert tie_after == pytest.approx(fade * tie_before, rel=0.15)
+            assert abs(after[HX, FX]) < fade * 1.15 * abs(before[HX, FX]) + 1e-9

@@ -26,6 +26,7 @@ from robovac_localization.models import (
     Y,
     fast_process_noise,
     initial_covariance,
+    mag_field_decay,
     mag_field_walk,
     mag_jacobian,
     mag_measurement,
@@ -493,12 +494,17 @@ def test_the_field_walks_with_the_distance_driven_not_with_time():
     assert mag_field_walk(cfg, 0.0) == 0.0
     assert mag_field_walk(cfg, -0.5) == mag_field_walk(cfg, 0.5) == \
         pytest.approx(0.5 * cfg.mag_field_walk_ut ** 2)
+    assert mag_field_decay(cfg, 0.0) == 1.0
+    assert mag_field_decay(cfg, -1.5) == mag_field_decay(cfg, 1.5) == \
+        pytest.approx(math.exp(-1.5 / cfg.mag_field_correlation_m))
+    assert mag_field_decay(LocalizationConfig(mag_field_correlation_m=0.0), 9.0) == 1.0
     q = process_noise(cfg, 0.05, _state(0.0, 0.0, 0.0, 0.3, 0.0))
     assert q[FX, FX] == q[FY, FY] < 1e-6 and q[HX, HX] == q[HY, HY] < 1e-8
     p = initial_covariance(cfg)
     assert p[FX, FX] == cfg.mag_field_init_std_ut ** 2
     assert p[HX, HX] == cfg.mag_hard_iron_init_std_ut ** 2
     for bad in ({'use_magnetometer': 1}, {'mag_noise_std_ut': 0.0}, {'mag_gate': -1.0},
-                {'mag_max_speed_m_s': math.nan}, {'mag_field_walk_ut': -1.0}):
+                {'mag_max_speed_m_s': math.nan}, {'mag_field_walk_ut': -1.0},
+                {'mag_field_correlation_m': -1.0}, {'mag_field_correlation_m': math.inf}):
         with pytest.raises(LocalizationConfigError):
             LocalizationConfig(**bad)

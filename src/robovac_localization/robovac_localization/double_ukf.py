@@ -43,6 +43,7 @@ from .models import (
     W,
     fast_process_noise,
     initial_covariance,
+    mag_field_decay,
     mag_field_walk,
     mag_jacobian,
     mag_measurement,
@@ -370,6 +371,12 @@ class DoubleUkf:
             if len(self.x) == DIM_X and self.config.use_magnetometer:   # the field of where
                 # the robot now stands
                 q = mag_field_walk(self.config, v_wheel * dt)
+                a = mag_field_decay(self.config, v_wheel * dt)
+                if a < 1.0:
+                    self.P[FX:FY + 1, :FX] *= a
+                    self.P[FX:FY + 1, FY + 1:] *= a
+                    self.P[:FX, FX:FY + 1] *= a
+                    self.P[FY + 1:, FX:FY + 1] *= a
                 self.P[FX, FX] += q
                 self.P[FY, FY] += q
         else:

@@ -116,6 +116,8 @@ class LocalizationConfig:
     mag_hard_iron_init_std_ut: float = 10.0  # uT per axis: h unknown at the start
     mag_field_walk_ut: float = 6.0      # uT/sqrt(m): how fast F changes as the robot drives
                                         # (a 5 uT rms disturbance with 1.5 m correlation)
+    mag_field_correlation_m: float = 1.5  # m: F's ties to the other states fade over this
+                                        # distance driven (mag_field_decay; 0: never)
     mag_max_speed_m_s: float = 0.05     # fuse it only this slow (on the spot): F stands
                                         # still there, while driving it would lend the
                                         # heading the disturbance's shape (0: always)
@@ -142,6 +144,11 @@ class LocalizationConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise LocalizationConfigError(f'{name} must be finite and > 0, got {value!r}')
+        if not (isinstance(self.mag_field_correlation_m, (int, float))
+                and math.isfinite(self.mag_field_correlation_m)
+                and self.mag_field_correlation_m >= 0):
+            raise LocalizationConfigError('mag_field_correlation_m must be finite and >= 0, '
+                                          f'got {self.mag_field_correlation_m!r}')
         if self.standstill_gyro_gate < 0 or not math.isfinite(self.standstill_gyro_gate):
             raise LocalizationConfigError('standstill_gyro_gate must be >= 0 (0 disables '
                                           f'it), got {self.standstill_gyro_gate}')
@@ -326,6 +333,26 @@ def mag_jacobian(x: np.ndarray, lead_s: float = 0.0) -> np.ndarray:
 
 def mag_noise(config: LocalizationConfig) -> np.ndarray:
     return np.eye(2) * config.mag_noise_std_ut ** 2
+
+
+def mag_field_decay(config: LocalizationConfig, distance_m: float) -> float:
+    """Factor exp(-d / mag_field_correlation_m) on F's covariance with every other
+    state over a distance the wheels measured (1: none, standing or turning on the spot,
+    or with the correlation length 0).
+
+    Why: F is the field of the place. As a plain random walk it keeps, wherever the
+    robot drives, the covariance with the heading (and h) that the turns at an earlier
+    place gave it, so the first reading at a new place, whose field differs by several
+    uT, pulls the heading through it: replayed, a bench-motion passage run (seed 0, at
+    the commit that added the controller's steer) turned the heading 0.05 rad at
+    56.7 s, where the robot had stopped 3 m from its last turn, and its heading error
+    averaged 0.154 rad (0.134 with the fade). A field that decorrelates over its length
+    (a first-order Gauss-Markov process) keeps the variance and lets the ties go:
+    scaling the off-diagonal blocks by a <= 1 keeps P positive semi-definite (it is
+    a P + (1 - a) blockdiag(P))."""
+    if config.mag_field_correlation_m <= 0.0:
+        return 1.0
+    return math.exp(-abs(distance_m) / config.mag_field_correlation_m)
 
 
 def mag_field_walk(config: LocalizationConfig, distance_m: float) -> float:

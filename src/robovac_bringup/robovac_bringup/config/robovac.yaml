@@ -66,6 +66,8 @@ ukf:
     mag_field_init_std_ut: 15.0   # uT: the local field, unknown at the start
     mag_hard_iron_init_std_ut: 10.0  # uT: the hard-iron offset, unknown at the start
     mag_field_walk_ut: 6.0        # uT/sqrt(m): how fast the indoor field changes as it drives
+    mag_field_correlation_m: 1.5  # m: the field's ties to the other states fade over this
+                                  # distance driven (0: never, a plain random walk)
     mag_max_speed_m_s: 0.05       # fused only this slow (on the spot) (0: always)
     mag_gate: 5.0                 # mag innovations beyond this many sigma are skipped (0: off)
 
