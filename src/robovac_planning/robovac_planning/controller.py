@@ -186,9 +186,9 @@ class MotionConfig:
     nominal_period_s: float = 0.05     # dt of the first cycle, and of a cycle whose
                                        # stamp is not newer than the last
     max_dt_s: float = 0.25             # longer gaps are clamped (a paused clock)
-    standstill_every_s: float = 8.0    # moving this long without standing still: pause
+    standstill_every_s: float = 5.0    # moving this long without standing still: pause
                                        # (0: never), see MotionController
-    standstill_pause_s: float = 1.0    # ... for this long with the wheels stopped
+    standstill_pause_s: float = 1.5    # ... for this long with the wheels stopped
     standstill_speed_m_s: float = 0.005  # a wheel slower than this is stopped
     look_after_s: float = 1.0          # forward motion held this long: look left and
                                        # right (0: never), see MotionController

@@ -175,9 +175,9 @@ pid_controller:
       replan_timeout_s: 5.0       # no new /plan this long after backing off: FAILED
       nominal_period_s: 0.05      # dt of a cycle whose stamp is not newer than the last
       max_dt_s: 0.25              # longer gaps are clamped
-      standstill_every_s: 8.0     # moving this long without standing still: pause, so
+      standstill_every_s: 5.0     # moving this long without standing still: pause, so
                                   # the UKF's zero-rate update pins the gyro bias (0: off)
-      standstill_pause_s: 1.0     # ... this long with both wheels stopped
+      standstill_pause_s: 1.5     # ... this long with both wheels stopped
       standstill_speed_m_s: 0.005 # a wheel slower than this is stopped
       look_after_s: 1.0           # forward motion held this long: look both ways (0: off)
       look_angle_rad: 0.45        # ... turning this far each way on the spot
