@@ -563,6 +563,10 @@ def test_configuration_is_validated():
                 lambda: ImpactConfig(baseline_samples=0),
                 lambda: ImpactConfig(enabled=1),
                 lambda: PredictConfig(min_time_s=2.0),
+                lambda: PredictConfig(passage_margin_m=0.03),
+                lambda: PredictConfig(passage_margin_m=-0.01),
+                lambda: PredictConfig(steer_max_rad=-0.1),
+                lambda: PredictConfig(steer_step_rad=0.0),
                 lambda: MotionControllerConfig(motion=MotionConfig(backoff_speed_m_s=0.2)),
                 lambda: MotionControllerConfig(impact=None),
                 lambda: MotionController('config')):
@@ -841,3 +845,25 @@ def test_a_plan_across_a_mapped_wall_stops_the_comfort_margin_short_of_it():
     loop.run(30.0, until=lambda o: 'look' in o.reasons)
     rim_gap = 2.0 - (loop.plant.x + RADIUS)
     assert PredictConfig().comfort_margin_m + 0.05 < rim_gap < 0.15, rim_gap
+
+
+@pytest.mark.parametrize('floor', [0.005, 0.02])
+def test_through_a_passage_the_map_leaves_a_centimetre_it_follows_the_plan(floor):
+    """A passage 0.35 m wide in the map (1 cm of rim either side, as the planner's
+    quarter-point configuration space opens it): the margin there follows the plan's
+    own clearance down to passage_margin_m (5 mm), so the robot goes through on the
+    plan, its rim nearly the whole centimetre off either block; with a 2 cm floor (the former margin_m) it stands in the mouth, BLOCKED, as in bench-motion
+    motion_passages seed 1."""
+    blocks = [(1.0, 1.1, 0.175, 1.0), (1.0, 1.1, -1.0, -0.175)]
+    predict = PredictConfig(passage_margin_m=floor)
+    loop = Loop(MotionController(MotionControllerConfig(predict=predict, motion=NO_LOOK.motion)),
+                Plant(noise=0.0))
+    loop.ctrl.set_map(blocks_map(*blocks))
+    loop.ctrl.set_path([(0.0, 0.0), (2.0, 0.0)])
+    closest = closest_pass(loop, blocks, 40.0)
+    if floor < 0.01:
+        assert loop.ctrl.mode == REACHED, loop.out.status
+        assert closest > 0.008, closest            # the 1 cm the blocks leave, centred
+    else:
+        assert loop.out.status.startswith('BLOCKED') and loop.plant.x < 1.0, loop.plant.x
+    assert loop.ctrl.collisions == 0

@@ -105,6 +105,7 @@ class PredictConfig:
     margin_m: float = 0.02             # the c-space margin: contact this close counts
     min_time_s: float = 0.25           # contact sooner than this: stop
     comfort_margin_m: float = 0.05     # ... this one where the plan leaves room for it
+    passage_margin_m: float = 0.005    # ... at least this one in a passage it threads
     narrow_lookahead_m: float = 0.6    # plan points this near the robot decide
     steer_max_rad: float = 0.5         # held in a tight spot: look for a clear heading
     #                                    this far either way (0: off), see _steer_clear
@@ -119,12 +120,16 @@ class PredictConfig:
         _check('predict.margin_m', self.margin_m, strict=False)
         _check('predict.min_time_s', self.min_time_s, strict=False)
         _check('predict.comfort_margin_m', self.comfort_margin_m, strict=False)
+        _check('predict.passage_margin_m', self.passage_margin_m, strict=False)
         _check('predict.narrow_lookahead_m', self.narrow_lookahead_m, strict=False)
         _check('predict.steer_max_rad', self.steer_max_rad, strict=False)
         for name in ('steer_step_rad', 'steer_speed_m_s', 'steer_turn_rate_rad_s'):
             _check(f'predict.{name}', getattr(self, name))
         if self.comfort_margin_m < self.margin_m:
             raise PlanningConfigError('predict.comfort_margin_m must be at least '
+                                      'predict.margin_m')
+        if self.passage_margin_m > self.margin_m:
+            raise PlanningConfigError('predict.passage_margin_m must be at most '
                                       'predict.margin_m')
         if self.min_time_s >= self.horizon_s:
             raise PlanningConfigError('predict.min_time_s must be below predict.horizon_s')
@@ -821,7 +826,7 @@ class MotionController:
         """The predictive check's margin here: comfort_margin_m, or, within
         narrow_lookahead_m of a stretch of the plan that passes closer to the map's
         obstacles than that, the plan's own rim clearance there less 1 cm (down to
-        margin_m). The plan's clearance is taken on the first map the controller holds
+        passage_margin_m). The plan's clearance is taken on the first map the controller holds
         while following it, so a wall that thickens as the robot nears a passage does
         not relax the margin further. A plan that, within the lookahead, has a point
         where the body does not fit (a probe plan's crossing of believed-occupied
@@ -836,7 +841,14 @@ class MotionController:
         map has narrowed it, but the map's 5 cm cells and the estimate's few cm of drift
         are more than 2 cm. A quick bench-motion run's contact in open space was exactly
         that: the pen's corner, mapped as the robot rounded it, was passed at 4.3 cm by
-        the map and the estimate and touched in truth (motion_passages seed 0, 24.9 s)."""
+        the map and the estimate and touched in truth (motion_passages seed 0, 24.9 s).
+        In a passage the plan threads, the margin follows the plan's own clearance down
+        to passage_margin_m (5 mm), not to margin_m: the planner's configuration space
+        decides on cell quarter points, so it opens a passage whose narrowest cells
+        leave the rim 1 cm in the map, and with a 2 cm floor the robot stood in the
+        mouth of motion_passages' passage for 150 s (seed 1, at the standstill-pause
+        commit), the estimate 2 cm from the truth and 3 cm of true room either side:
+        the map's cells fill themselves, so its passage is narrower than the real one."""
         p = self.config.predict
         if p.comfort_margin_m <= p.margin_m or not self._path_points:
             return p.margin_m
@@ -852,7 +864,8 @@ class MotionController:
                 if c < radius:
                     return p.comfort_margin_m   # the plan crosses an obstacle: no passage
                 tightest = min(tightest, c)
-        return min(p.comfort_margin_m, max(p.margin_m, tightest - radius - NARROW_SLACK_M))
+        return min(p.comfort_margin_m,
+                   max(p.passage_margin_m, tightest - radius - NARROW_SLACK_M))
 
     def _dt(self, now: float) -> float:
         m = self.config.motion

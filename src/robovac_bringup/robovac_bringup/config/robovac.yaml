@@ -202,6 +202,7 @@ pid_controller:
       margin_m: 0.02              # the least margin: in a passage the plan threads
       min_time_s: 0.25            # contact sooner than this: stop
       comfort_margin_m: 0.05      # the margin wherever the plan leaves room for it
+      passage_margin_m: 0.005     # the least margin in a passage the plan threads
       narrow_lookahead_m: 0.6     # plan points this near say if the robot is in a passage
       steer_max_rad: 0.5          # held within comfort_margin_m of the map: a clear heading
       steer_step_rad: 0.05        #   this near (0: off), searched in these steps,
