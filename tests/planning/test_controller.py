@@ -867,3 +867,46 @@ def test_through_a_passage_the_map_leaves_a_centimetre_it_follows_the_plan(floor
     else:
         assert loop.out.status.startswith('BLOCKED') and loop.plant.x < 1.0, loop.plant.x
     assert loop.ctrl.collisions == 0
+
+
+
+# reversing, a body stopped from behind reads a forward jolt: a spike, then a deceleration
+# that takes most of the commanded speed (ImpactDetector)
+REVERSE_JOLT = (3.0,) + (1.5,) * 7
+
+
+def reverse_with_jolt(loop, reversing, ticks, edge=None):
+    """Tick the loop; once ``reversing(loop)`` has held for 10 ticks, feed REVERSE_JOLT
+    as the accelerometer's forward reading. Returns how many jolt samples were fed."""
+    steady = fed = 0
+    for _ in range(ticks):
+        if edge is not None:
+            read_edge(loop, edge)
+        steady = steady + 1 if reversing(loop) else 0
+        if steady > 10 and fed < len(REVERSE_JOLT):
+            loop.plant.accel, fed = REVERSE_JOLT[fed], fed + 1
+        loop.tick()
+    return fed
+
+
+def test_a_jolt_while_retreating_from_a_drop_is_no_collision():
+    """Reversing from a hole's edge, the front casters come back over it and tip the
+    body: in bench-motion living_room seed 0 (e32fb9e) the accelerometer read that as an
+    impact mid-retreat (no contact in truth), and its mark, behind the robot, closed the
+    way back. The same jolt in a retreat is no collision; in a back-off after a real
+    contact, which reverses too, it is (stuck behind as well)."""
+    loop = Loop(MotionController(NO_LOOK))
+    loop.ctrl.set_path([(0.0, 0.0), (2.0, 0.0)])
+    in_retreat = lambda lp: bool(lp.log) and lp.log[-1].source == 'retreat'
+    fed = reverse_with_jolt(loop, in_retreat, round(9.0 / DT), edge=0.5)
+    assert loop.ctrl.collisions == 0            # (with the impact judged: 1, and the
+    assert fed == len(REVERSE_JOLT)             # retreat cut short before the jolt's end)
+    assert loop.ctrl.diagnostics()['drop_retreats'] == 1
+    # the back-off after hitting a wall reverses as well: there the jolt is a collision
+    loop = Loop(MotionController(NO_LOOK), Plant(wall_x=1.0))
+    drive_into_wall(loop)
+    loop.run(10.0, until=lambda o: loop.ctrl.mode == BACKING_OFF)
+    assert loop.ctrl.collisions == 1
+    backing = lambda lp: lp.ctrl.mode == BACKING_OFF
+    reverse_with_jolt(loop, backing, 40)
+    assert loop.ctrl.collisions == 2            # (it stops backing off: stuck behind too)

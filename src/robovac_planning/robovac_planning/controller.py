@@ -882,11 +882,22 @@ class MotionController:
         return dt
 
     def _detect(self, now: float, left: float, right: float, gyro: float) -> str:
-        """'stall' (the seed's detector: wheels or gyro), 'impact' (accelerometer) or ''."""
+        """'stall' (the seed's detector: wheels or gyro), 'impact' (accelerometer) or ''.
+
+        No impact during a drop retreat: it reverses over the floor the robot has just
+        driven, while its front casters come back over the hole's edge and tip the body
+        (pitch rates of 0.2 rad/s). In bench-motion living_room seed 0 (e32fb9e) the
+        accelerometer read that as an impact 10 cm into a retreat, where the evaluator
+        saw no contact; its mark, 7 cm behind the robot, closed the way back between the
+        cliff sensors' drop marks, and the robot stood there for two goals. The wheels'
+        stall test still runs."""
         impact = self.impact.process(now)
         stall = self.detector.update(self._sent[0], self._sent[1], left, right, gyro)
         if stall:
             return 'stall'
+        if impact and self._retreat is not None:
+            self.impact.reset()
+            return ''
         return 'impact' if impact else ''
 
     def _on_collision(self, now: float, kind: str, pose) -> tuple | None:
