@@ -167,10 +167,12 @@ def read_samples(bag: Path) -> list[Sample]:
             for k in sorted(set(imu) | set(wheels))]
 
 
-def replay(samples: list[Sample], estimator: str) -> tuple[np.ndarray, str | None, dict]:
+def replay(samples: list[Sample], estimator: str,
+           config: LocalizationConfig | None = None) -> tuple[np.ndarray, str | None, dict]:
     """Rows t, x, y, theta of the estimate after every sample; why it stopped early (a
-    filter whose covariance broke down) or None; the double UKF's health counters."""
-    loc = Localizer(LocalizationConfig(), estimator)
+    filter whose covariance broke down) or None; the double UKF's health counters.
+    ``config``: the filters' settings (default: LocalizationConfig())."""
+    loc = Localizer(config if config is not None else LocalizationConfig(), estimator)
     rows = np.empty((len(samples), 4))
     failure = None
     for i, sample in enumerate(samples):

@@ -17,21 +17,11 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from localization import score
+from localization import replay, score
 from lockstep_runs import read_ground_truth, to_odom
 from mag_sync_ab import samples_in_arrival_order
-from robovac_localization.localizer import Localizer, MeasurementSync
+from robovac_localization.localizer import MeasurementSync
 from robovac_localization.models import LocalizationConfig
-
-
-def estimate(samples, config: LocalizationConfig) -> np.ndarray:
-    """Rows t, x, y, theta of the double UKF after every sample."""
-    loc = Localizer(config, 'double')
-    rows = np.empty((len(samples), 4))
-    for i, sample in enumerate(samples):
-        loc.step(sample)
-        rows[i] = (sample.t, *loc.estimate[:3])
-    return rows
 
 
 def heading_errors(est: np.ndarray, gt: np.ndarray) -> tuple[float, float]:
@@ -71,7 +61,9 @@ def main(argv) -> int:
         samples, _ = samples_in_arrival_order(folder / 'bag', MeasurementSync().mag_wait_s)
         cols = []
         for label, config in configs.items():
-            est = estimate(samples, config)
+            est, failure, _ = replay(samples, 'double', config)
+            if failure:
+                print(f'{folder.name}: {label} stopped early: {failure}', file=sys.stderr)
             ate = score(est, gt)['ate_rmse_m']
             mean, worst = heading_errors(est, gt)
             totals[label].append((ate, mean))
