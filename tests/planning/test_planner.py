@@ -355,6 +355,58 @@ def test_retries_are_bounded_and_end_in_an_empty_plan():
     assert updates[3:] == [None, None]      # never spins on an unreachable goal
 
 
+def block_path_at(occ, path, x_lo, x_hi):
+    """Occupy a 5 x 5 cell block on the path's first waypoint with x in [x_lo, x_hi]."""
+    x, y = next(pose[:2] for pose in path if x_lo <= pose[0] <= x_hi)
+    cy, cx = cell(x, y)
+    occ[cy - 2:cy + 3, cx - 2:cx + 3] = OCCUPIED
+
+
+def test_walls_found_in_unknown_cells_on_the_path_are_exploration_not_retries():
+    occ = room()
+    occ[2:-2, 30:50] = UNKNOWN              # x 1.5..2.5 never seen
+    p, u = ready(occ.copy(), goal=(3.5, 1.5),
+                 config=PlannerConfig(max_replans=1, min_replan_period_s=0.0))
+    for k in range(1, 6):                   # each new map finds a wall on the path there
+        block_path_at(occ, u.path, 1.7, 2.3)
+        p.update_map(occ.copy(), GEO, float(k))
+        u = p.step(float(k))
+        assert check_status(u.status) == 'PLANNED', u.status
+    assert p.replans == 5 == p.diagnostics()['exploring_replans']
+    # the same blocks on floor the path was planned across as free: retries
+    occ = room()
+    p, u = ready(occ.copy(), goal=(3.5, 1.5),
+                 config=PlannerConfig(max_replans=1, min_replan_period_s=0.0))
+    states = []
+    for k in range(1, 3):
+        block_path_at(occ, u.path, 1.7, 2.3)
+        p.update_map(occ.copy(), GEO, float(k))
+        u = p.step(float(k))
+        states.append(u.status)
+    assert check_status(states[0]) == 'PLANNED'
+    assert states[1] == 'UNREACHABLE goal=3.500,1.500 reason=retries'
+
+
+def test_a_wall_cell_excuses_one_replan_only():
+    occ = room()
+    occ[2:-2, 30:50] = UNKNOWN
+    p, u = ready(occ.copy(), goal=(3.5, 1.5),
+                 config=PlannerConfig(max_replans=1, min_replan_period_s=0.0))
+    straight = u.path
+    found = occ.copy()
+    block_path_at(found, straight, 1.7, 2.3)
+    p.update_map(found.copy(), GEO, 1.0)    # found: a detour, not counted
+    assert p.needs_replan(1.0) == 'path_blocked' and check_status(p.step(1.0).status) == \
+        'PLANNED'
+    p.update_map(occ.copy(), GEO, 2.0)      # the block fades to unknown, and the
+    p.on_controller_status(f'BLOCKED goal={end_of(p.path)}', 2.0)  # one retry allowed
+    u = p.step(2.0)
+    assert check_status(u.status) == 'PLANNED' and np.array_equal(u.path, straight)
+    p.update_map(found.copy(), GEO, 3.0)    # found again: nothing new, so a retry
+    assert p.step(3.0).status == 'UNREACHABLE goal=3.500,1.500 reason=retries'
+    assert p.diagnostics()['exploring_replans'] == 1
+
+
 def test_collisions_are_bounded():
     p, _ = ready(goal=(3.5, 1.5), config=PlannerConfig(max_collisions=2,
                                                        min_replan_period_s=0.0))

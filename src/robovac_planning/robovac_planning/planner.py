@@ -47,7 +47,10 @@ still escaping from after a start snap are excused); the pose is farther than
 ('controller_blocked', ...). Replans are at least ``min_replan_period_s`` (sim s)
 apart, a trigger inside that period waits for its end; at most ``max_replans`` per
 goal ('retries' after that) and at most ``max_collisions`` contacts per goal
-('collisions'). Any failure publishes an empty path and the planner stays
+('collisions'). A path planned through unknown cells is a guess: a 'path_blocked' by
+a wall the map has found in cells that were unknown when the path was planned is
+exploration, not a failed retry, and is not counted in max_replans (each such replan
+needs an occupied cell that has not excused one before, so the map bounds them). Any failure publishes an empty path and the planner stays
 UNREACHABLE until the next goal: it never spins on an unreachable goal.
 
 Probing (``max_probes``): the sonar map, built from afar, closes a passage narrower than
@@ -330,6 +333,10 @@ class GoalPlanner:
         self._cache_occ: np.ndarray | None = None   # ... and the padded, marked map
         self.probes = 0                         # probe plans made for this goal
         self._probe_replans = 0                 # ... of them replans (not in max_replans)
+        self.exploring_replans = 0              # replans on walls found in unknown cells
+        self._pending_exploring = False         # the pending replan is one of them
+        self._revealed: set[tuple[int, int]] = set()    # cells that excused one, this goal
+        self._plan_map: tuple | None = None     # (occupancy, geometry) the path was planned on
         self.probing = False                    # the current path is a probe plan
         self._probe_marks: list[tuple[float, float]] = []    # of this goal
         self._probe_recheck = False             # a new map: try the strict plan again
@@ -348,7 +355,9 @@ class GoalPlanner:
         self._goal_seq += 1
         self.goal = (float(x), float(y))
         self.replans = self.collisions = 0
-        self.probes = self._probe_replans = 0
+        self.probes = self._probe_replans = self.exploring_replans = 0
+        self._pending_exploring = False
+        self._revealed = set()
         self.probing = self._probe_recheck = False
         if self._probe_marks:
             self._probe_marks = []
@@ -402,8 +411,9 @@ class GoalPlanner:
                 return
             # a probe path crosses believed-occupied cells on purpose: only cells closed
             # elsewhere (on its floor stretches) block it
-            if self._path_blocked(cspace, self._probe_crossing if self.probing else None):
-                self._trigger('path_blocked')
+            blocked = self._path_blocked(cspace, self._probe_crossing if self.probing else None)
+            if blocked is not None:
+                self._trigger('path_blocked', exploring=self._reveals_wall(blocked))
 
     def update_pose(self, x: float, y: float, yaw: float, now: float) -> None:
         """The robot's pose (odom). Non-finite values are ignored."""
@@ -478,10 +488,13 @@ class GoalPlanner:
                                      f'to goal {self._goal_text()}')
             reason = self.needs_replan(now)
             if reason is not None:
-                if self.replans - self._probe_replans >= cfg.max_replans:
+                exploring = self._pending_exploring
+                charged = self.replans - self._probe_replans - self.exploring_replans
+                if not exploring and charged >= cfg.max_replans:
                     return self._give_up('retries', f'{reason}, but the {cfg.max_replans} '
                                          f'replans allowed per goal are used up')
                 self.replans += 1
+                self.exploring_replans += exploring
                 return self._attempt(now, reason)
             if self.probing and self._probe_recheck:
                 self._probe_recheck = False
@@ -582,6 +595,7 @@ class GoalPlanner:
         self.path = poses
         self.last_result = res
         self.last_plan_ms = ms
+        self._plan_map = (self._occupancy, self._geometry)  # update_map copies, never edits
         self._probe_crossing = np.array(crossing).reshape(-1, 2) if probe else None
         return res
 
@@ -610,6 +624,7 @@ class GoalPlanner:
             'reason': self.reason,
             'last_plan_ms': '' if self.last_plan_ms is None else f'{self.last_plan_ms:.1f}',
             'replans': self.replans,
+            'exploring_replans': self.exploring_replans,
             'last_replan_reason': self.last_replan_reason,
             'collisions': self.collisions,
             'collision_marks': len(self._marks),
@@ -647,9 +662,41 @@ class GoalPlanner:
     def _goal_text(self) -> str:
         return f'{self.goal[0]:.3f},{self.goal[1]:.3f}'
 
-    def _trigger(self, reason: str) -> None:
+    def _trigger(self, reason: str, exploring: bool = False) -> None:
         if self._pending is None:
             self._pending = reason
+            self._pending_exploring = exploring
+
+    def _reveals_wall(self, point) -> bool:
+        """Did the path get blocked at ``point`` (x, y) by a wall found where the map the
+        path was planned on knew nothing? True when an occupied cell of the latest map
+        within the inflation radius (and a cell) of the point was unknown then, and no
+        such cell has excused a replan of this goal before (all found are remembered):
+        such a replan is exploration, which max_replans does not bound; each needs a cell
+        never seen occupied before, so the map's size does."""
+        if self._plan_map is None or self._occupancy is None:
+            return False
+        occ, geo = self._occupancy, self._geometry
+        old, old_geo = self._plan_map
+        c = self.config.cspace
+        region = _disc(occ.shape, geo, point[0], point[1],
+                       c.inflation_radius_m + geo.resolution)
+        if region is None:
+            return False
+        sl, disc = region
+        res = geo.resolution
+        found = []
+        for iy, ix in np.argwhere(disc & (occ[sl] >= c.occupied_threshold)):
+            x, y = geo.cell_to_world(iy + sl[0].start, ix + sl[1].start)
+            key = (math.floor(y / res), math.floor(x / res))
+            if key in self._revealed:
+                continue
+            oy, ox = old_geo.world_to_cell(x, y)
+            if not (0 <= oy < old.shape[0] and 0 <= ox < old.shape[1]) \
+                    or old[oy, ox] == UNKNOWN:
+                found.append(key)
+        self._revealed.update(found)
+        return bool(found)
 
     def _give_up(self, reason: str, message: str) -> Update:
         self.state, self.reason = UNREACHABLE, reason
@@ -661,6 +708,7 @@ class GoalPlanner:
     def _attempt(self, now: float, reason: str) -> Update:
         self._last_plan_t = now
         self._pending = None
+        exploring, self._pending_exploring = self._pending_exploring, False
         self._announce = False
         self._line_at_plan = self._controller_line
         if reason:
@@ -685,7 +733,7 @@ class GoalPlanner:
         self.probing = r.probe
         if r.probe:
             self.probes += 1
-            self._probe_replans += bool(reason)     # bounded by max_probes instead
+            self._probe_replans += bool(reason) and not exploring  # max_probes bounds it
             notes.append(f'strict plan: no_path; probe {self.probes}/'
                          f'{self.config.max_probes} across believed-occupied cells')
         if r.start_snap_m:
@@ -948,8 +996,9 @@ class GoalPlanner:
             cells.extend(segment_cells(geo.world_to_cell(*a), geo.world_to_cell(*b))[1:])
         return cells
 
-    def _path_blocked(self, cspace: ConfigurationSpace, crossing=None) -> bool:
-        """Does the rest of the path, from the robot on, cross an impassable cell? The
+    def _path_blocked(self, cspace: ConfigurationSpace, crossing=None):
+        """Where (x, y) the rest of the path, from the robot on, first crosses an
+        impassable cell, or None. The
         leading impassable cells within start_snap_m of the robot are excused when the
         robot itself stands in one (it is backing out of the inflated zone), and so are,
         for a probe path, the cells within PROBE_CROSSING_TOL_M of the believed-occupied
@@ -980,8 +1029,8 @@ class GoalPlanner:
             if crossing is not None and len(crossing) and \
                     np.hypot(*(crossing - centre).T).min() <= PROBE_CROSSING_TOL_M:
                 continue
-            return True
-        return False
+            return centre
+        return None
 
     def _closed_by_margin_only(self, cy: int, cx: int) -> bool:
         """Is a cell of the cached planning grid that its clearance leaves passable
