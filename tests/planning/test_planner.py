@@ -362,9 +362,11 @@ def block_path_at(occ, path, x_lo, x_hi):
     occ[cy - 2:cy + 3, cx - 2:cx + 3] = OCCUPIED
 
 
-def test_walls_found_in_unknown_cells_on_the_path_are_exploration_not_retries():
+# the band x 1.5..2.5 is costed unknown: never seen, or walls not confirmed from near
+@pytest.mark.parametrize('band', [UNKNOWN, 60])
+def test_walls_found_in_unknown_cells_on_the_path_are_exploration_not_retries(band):
     occ = room()
-    occ[2:-2, 30:50] = UNKNOWN              # x 1.5..2.5 never seen
+    occ[2:-2, 30:50] = band
     p, u = ready(occ.copy(), goal=(3.5, 1.5),
                  config=PlannerConfig(max_replans=1, min_replan_period_s=0.0))
     for k in range(1, 6):                   # each new map finds a wall on the path there

@@ -48,10 +48,11 @@ still escaping from after a start snap are excused); the pose is farther than
 apart, a trigger inside that period waits for its end; at most ``max_replans`` per
 goal ('retries' after that) and at most ``max_collisions`` contacts per goal
 ('collisions'). A path planned through unknown cells is a guess: a 'path_blocked' by
-a wall the map has found in cells that were unknown when the path was planned is
-exploration, not a failed retry, and is not counted in max_replans (each such replan
-needs an occupied cell that has not excused one before, so the map bounds them). Any failure publishes an empty path and the planner stays
-UNREACHABLE until the next goal: it never spins on an unreachable goal.
+a wall the map has found in cells costed unknown when the path was planned (unknown,
+or a wall not yet confirmed from near) is exploration, not a failed retry, and is not
+counted in max_replans (each such replan needs an occupied cell that has not excused
+one before, so the map bounds them). Any failure publishes an empty path and the
+planner stays UNREACHABLE until the next goal: it never spins on an unreachable goal.
 
 Probing (``max_probes``): the sonar map, built from afar, closes a passage narrower than
 the sonar's cone at that range (a 30 degree cone is wider than a 0.43 m gap beyond
@@ -670,7 +671,8 @@ class GoalPlanner:
     def _reveals_wall(self, point) -> bool:
         """Did the path get blocked at ``point`` (x, y) by a wall found where the map the
         path was planned on knew nothing? True when an occupied cell of the latest map
-        within the inflation radius (and a cell) of the point was unknown then, and no
+        within the inflation radius (and a cell) of the point was costed unknown then
+        (-1, or uncertain: a wall the mapper has not confirmed from near), and no
         such cell has excused a replan of this goal before (all found are remembered):
         such a replan is exploration, which max_replans does not bound; each needs a cell
         never seen occupied before, so the map's size does."""
@@ -693,7 +695,7 @@ class GoalPlanner:
                 continue
             oy, ox = old_geo.world_to_cell(x, y)
             if not (0 <= oy < old.shape[0] and 0 <= ox < old.shape[1]) \
-                    or old[oy, ox] == UNKNOWN:
+                    or uncertain(old[oy, ox], c):
                 found.append(key)
         self._revealed.update(found)
         return bool(found)
@@ -713,7 +715,7 @@ class GoalPlanner:
         self._line_at_plan = self._controller_line
         if reason:
             self.last_replan_reason = reason
-        what = f'replan ({reason})' if reason else 'plan'
+        what = f'replan ({reason}{", exploring" if exploring else ""})' if reason else 'plan'
         notes = []
         if self.probing and reason in PROBE_LOOKED and self.path is not None:
             notes.append(self._mark_probe(now))
