@@ -33,6 +33,32 @@ def test_a_drop_needs_two_readings_in_a_row_and_stays():
     assert _at(m, m.occupancy(), 0.11, 0.1175) == OCCUPIED
 
 
+def test_both_sensors_over_a_drop_mark_the_edge_between_them():
+    m = OccupancyMapper()
+    pose = (0.0, 0.0, 0.0)
+    for _ in range(2):
+        m.on_cliff('left', math.inf, pose)
+    occ = m.occupancy()
+    assert _at(m, occ, 0.11, 0.1175) == OCCUPIED and _at(m, occ, 0.11, 0.0) != OCCUPIED
+    for _ in range(2):                                   # the right one too: the front rim
+        m.on_cliff('right', math.inf, pose)              # between them is over the drop
+    occ = m.occupancy()
+    for y in np.linspace(-0.1175, 0.1175, 11):
+        assert _at(m, occ, 0.11, y) == OCCUPIED, y
+    assert _at(m, occ, -0.05, 0.0) != OCCUPIED           # not the floor under the robot
+
+
+def test_one_sensor_over_a_drop_marks_its_corner_only():
+    m = OccupancyMapper()
+    m.on_cliff('right', math.inf, (0.0, 0.0, 0.0))
+    m.on_cliff('right', 0.03, (0.0, 0.0, 0.0))           # a dropout, then the floor
+    for _ in range(2):
+        m.on_cliff('left', math.inf, (0.0, 0.0, 0.0))
+    occ = m.occupancy()
+    assert _at(m, occ, 0.11, 0.1175) == OCCUPIED
+    assert _at(m, occ, 0.11, 0.0) != OCCUPIED and _at(m, occ, 0.11, -0.1175) != OCCUPIED
+
+
 def test_unknown_sensors_and_bad_values_are_ignored_and_counted():
     m = OccupancyMapper()
     before = m.occupancy().copy()

@@ -6,7 +6,13 @@ Poses are the localization's estimate in the odom frame (the seed maps with know
 poses, no SLAM). A sonar reading is placed with the mount of its sensor; a cliff
 reading longer than ``drop_threshold_m`` on ``cliff_confirm_readings`` readings in a
 row marks the floor ahead of that wheel as a drop (a single reading may be the IR
-sensor's dropout, which the simulator models as the real ones have it).
+sensor's dropout, which the simulator models as the real ones have it). While two
+sensors both stand over a drop, the edge between them is marked too: the front rim
+between the corners is over it as well (a floor tongue narrower than the sensors'
+0.235 m spacing aside), and with only the corners marked, the map showed a lane
+between two bars of drops leading straight into the hole, which the planner's start
+snap took (bench-motion living_room: the robot backed off the edge, was sent forward
+along the lane and fell).
 
 Repeated readings: eq 3.46 adds each reading's log-odds as if its error were
 independent of the last one's. From a sonar that has not moved, it is not: a wall met
@@ -151,7 +157,14 @@ class OccupancyMapper:
         if self._cliff_run[name] < self.config.cliff_confirm_readings:
             return False
         x, y, _ = compose(pose, mount)
-        self.grid.mark_drop(x, y, self.config.drop_radius_m)
+        radius = self.config.drop_radius_m
+        self.grid.mark_drop(x, y, radius)
+        for other, run in self._cliff_run.items():
+            if other != name and run >= self.config.cliff_confirm_readings:
+                ox, oy, _ = compose(pose, self.config.cliff_mounts[other])
+                n = max(1, math.ceil(math.hypot(ox - x, oy - y) / (0.5 * self.grid.resolution)))
+                for k in range(1, n):
+                    self.grid.mark_drop(x + (ox - x) * k / n, y + (oy - y) * k / n, radius)
         self.counts['drops'] += 1
         return True
 
