@@ -409,6 +409,21 @@ def test_a_wall_cell_excuses_one_replan_only():
     assert p.diagnostics()['exploring_replans'] == 1
 
 
+def test_a_goal_not_reached_in_max_goal_time_s_times_out():
+    p, u = ready(goal=(3.5, 1.5), config=PlannerConfig(max_goal_time_s=60.0), now=10.0)
+    assert check_status(u.status) == 'PLANNED'
+    p.update_pose(1.0, 1.5, 0.0, 69.0)
+    assert p.step(69.0) is None and p.state == PLANNED
+    u = p.step(70.5)
+    assert u.status == 'UNREACHABLE goal=3.500,1.500 reason=timeout'
+    assert u.path is EMPTY_PATH and u.warning and p.step(71.0) is None
+    p.set_goal(3.5, 2.0, 71.0)                      # the next goal has its own time
+    assert check_status(p.step(71.0).status) == 'PLANNED'
+    assert p.step(130.0) is None and p.state == PLANNED
+    p, _ = ready(config=PlannerConfig(max_goal_time_s=0.0))         # 0: no limit
+    assert p.step(1e6) is None and p.state == PLANNED
+
+
 def test_collisions_are_bounded():
     p, _ = ready(goal=(3.5, 1.5), config=PlannerConfig(max_collisions=2,
                                                        min_replan_period_s=0.0))
@@ -841,6 +856,42 @@ def test_goal_in_a_closed_pen_ends_unreachable_after_at_most_max_probes():
     assert u.status == 'UNREACHABLE goal=3.000,1.500 reason=no_path'
     assert u.path is EMPTY_PATH
     assert len(p.probe_marks) == 3
+
+
+def long_wall():
+    """A 4 x 10 m room split at x 1.95..2.05 up to y 9.5, everything above y 5 unknown:
+    from one side to the other the strict plan goes round the wall's end, a 16 m detour
+    mostly through unknown cells."""
+    occ = room(80, 200)
+    occ[100:198, 2:-2] = UNKNOWN
+    occ[:190, 39:41] = OCCUPIED             # its far end unknown, with the wall drawn on
+    return occ
+
+
+def test_a_long_detour_through_unknown_cells_is_probed_first():
+    occ = long_wall()
+    p, u = ready(occ, goal=(3.5, 1.5), config=PlannerConfig())
+    assert u.status.endswith('probe=1') and p.probing
+    through = crossing(u.path, 1.95, 2.05)
+    assert (abs(through[:, 1] - 1.5) < 0.3).all()       # across the wall, near the line
+    # the strict detour costs more than 1.3 times as much: off, it is taken
+    p, u = ready(occ, goal=(3.5, 1.5), config=PlannerConfig(probe_detour_factor=math.inf))
+    assert check_status(u.status) == 'PLANNED' and not p.probing
+    assert u.path[:, 1].max() > 9.5
+    strict = p.last_result.cost
+    p, u = ready(occ, goal=(3.5, 1.5), config=PlannerConfig(probe_detour_factor=1.0))
+    assert p.last_result.cost * 1.3 < strict
+    # a new map that changes nothing keeps the probe (the detour is still dearer)
+    p.update_map(occ, GEO, 1.0)
+    assert p.step(1.0) is None and p.probing
+
+
+def test_a_short_detour_is_not_probed():
+    occ = long_wall()
+    occ[100:198, 2:-2] = 0                  # all seen: free floor round the wall's end
+    occ[70:190, 39:41] = 0                  # which is at y 3.5: a 5 m detour
+    p, u = ready(occ, goal=(3.5, 1.5), config=PlannerConfig())
+    assert check_status(u.status) == 'PLANNED' and not p.probing
 
 
 def test_probe_path_is_blocked_only_by_cells_closed_off_its_crossing():

@@ -55,9 +55,13 @@ DESCRIPTIONS = {
     'min_replan_period_s': 'sim s between two replans at least',
     'max_replans': 'replans per goal, then UNREACHABLE reason=retries',
     'max_collisions': 'contacts per goal, then UNREACHABLE reason=collisions',
+    'max_goal_time_s': 'sim s per goal, then UNREACHABLE reason=timeout (0: no limit)',
     'max_probes': 'probe plans per goal after a strict no_path, then UNREACHABLE (0: off); '
                   'replans ending in a probe plan do not count against max_replans',
     'probe_cost': 'cost per cell length of believed-occupied cells in a probe plan',
+    'probe_detour_factor': 'probe, too, where the strict plan costs this many times the '
+                           'probe plan (a detour through unknown cells; .inf: only after a '
+                           'strict no_path)',
     'goal_confirm_m': 'a blocked goal farther than this from the robot is probed, not '
                       'given up (a sonar arc seen from afar smears legs over it)',
     'probe_mark_radius_m': 'occupied cells this near a probe mark are confirmed, not probed again',

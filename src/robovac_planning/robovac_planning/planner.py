@@ -51,14 +51,22 @@ goal ('retries' after that) and at most ``max_collisions`` contacts per goal
 a wall the map has found in cells costed unknown when the path was planned (unknown,
 or a wall not yet confirmed from near) is exploration, not a failed retry, and is not
 counted in max_replans (each such replan needs an occupied cell that has not excused
-one before, so the map bounds them). Any failure publishes an empty path and the
-planner stays UNREACHABLE until the next goal: it never spins on an unreachable goal.
+one before, so the map bounds them). A goal not reached in ``max_goal_time_s`` is
+given up ('timeout'): a goal inside furniture stays reachable in belief through the
+unseen cells behind it (the wall behind a sofa, the unconfirmed stretches of the room's
+walls and the unknown beyond them) until the whole room is mapped from near, which
+no retry count bounds. Any failure publishes an empty path and the planner stays
+UNREACHABLE until the next goal: it never spins on an unreachable goal.
 
 Probing (``max_probes``): the sonar map, built from afar, closes a passage narrower than
 the sonar's cone at that range (a 30 degree cone is wider than a 0.43 m gap beyond
 ~0.8 m), and the mapper reopens it only once the robot looks at it from close range. So
 a strict ``no_path`` (goal passable but in another region; never goal_blocked,
-start_blocked, invalid_goal or goal_outside) does not end the goal at once:
+start_blocked, invalid_goal or goal_outside) does not end the goal at once, and a
+strict plan that goes a long way round (through unknown cells beyond the wall's mapped
+end, costing more than ``probe_detour_factor`` times the probe plan) is not taken
+first: exploring a room's walls for a way round can take minutes, looking at the wall
+ahead some seconds.
 
 1. The planner plans a *probe* path on a relaxed cost grid in which the map's occupied
    cells and their inflation are passable instead of inf, at ``probe_cost`` per cell
@@ -164,7 +172,11 @@ class PlannerConfig:
     min_replan_period_s: float = 1.0    # replans at least this far apart
     max_replans: int = 20               # per goal; then UNREACHABLE reason=retries
     max_collisions: int = 5             # per goal; then UNREACHABLE reason=collisions
+    max_goal_time_s: float = 120.0      # sim s per goal; then UNREACHABLE reason=timeout
+                                        # (0: no limit)
     max_probes: int = 6                 # probe plans per goal after a strict no_path (0: off)
+    probe_detour_factor: float = 1.3    # probe, too, where the strict plan costs this many
+                                        # times the probe plan (inf: after no_path only)
     probe_cost: float = 30.0            # per cell length on a believed-occupied cell in a
                                         # probe plan (its inflation: less, see _probe_grid):
                                         # crossing a 10 cm wall weighs ~9 m of floor
@@ -178,8 +190,11 @@ class PlannerConfig:
             _check(name, getattr(self, name), 'finite and > 0', lambda v: v > 0)
         for name in ('start_snap_m', 'goal_snap_m', 'mark_radius_m', 'mark_lifetime_s',
                      'min_replan_period_s', 'probe_mark_radius_m', 'goal_confirm_m',
-                     'path_hysteresis_m'):
+                     'path_hysteresis_m', 'max_goal_time_s'):
             _check(name, getattr(self, name), 'finite and >= 0', lambda v: v >= 0)
+        v = self.probe_detour_factor
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 1.0:
+            raise PlanningConfigError(f'probe_detour_factor must be >= 1 (inf: off), got {v!r}')
         for name, low in (('search_factor', 1), ('max_marks', 0), ('max_replans', 0),
                           ('max_collisions', 1), ('max_probes', 0)):
             v = getattr(self, name)
@@ -234,6 +249,7 @@ class PlanResult:
     plan_time_ms: float
     grid_shape: tuple
     probe: bool = False     # a probe plan: crosses believed-occupied cells
+    detour_cost: float = 0.0    # a probe instead of this strict plan's cost (0: no_path)
 
 
 @dataclass(frozen=True)
@@ -327,6 +343,7 @@ class GoalPlanner:
         self._pending: str | None = None        # replan reason waiting for the rate limit
         self._announce = False                  # a status change not yet returned by step
         self._last_plan_t = -math.inf
+        self._goal_t = 0.0                      # sim s the goal came
         self._controller_line = ''              # last controller status seen
         self._line_at_plan = ''                 # ... when the current path was made
         self._cache_key = None
@@ -354,6 +371,7 @@ class GoalPlanner:
         Returns why it is invalid (NaN/Inf, a frame other than odom or ''), else None;
         an invalid goal ends UNREACHABLE reason=invalid_goal."""
         self._goal_seq += 1
+        self._goal_t = float(now)
         self.goal = (float(x), float(y))
         self.replans = self.collisions = 0
         self.probes = self._probe_replans = self.exploring_replans = 0
@@ -483,6 +501,12 @@ class GoalPlanner:
         cfg = self.config
         if self.state == WAITING and self._occupancy is not None and self.pose is not None:
             return self._attempt(now, '')
+        if self.state in (WAITING, PLANNED) and cfg.max_goal_time_s:
+            if now < self._goal_t:
+                self._goal_t = now      # the clock went back: a restarted simulation
+            elif now - self._goal_t > cfg.max_goal_time_s:
+                return self._give_up('timeout', f'goal {self._goal_text()} not reached in '
+                                     f'{cfg.max_goal_time_s:.0f} s')
         if self.state == PLANNED:
             if self.collisions >= cfg.max_collisions:
                 return self._give_up('collisions', f'{self.collisions} collisions on the way '
@@ -514,7 +538,26 @@ class GoalPlanner:
         start_blocked, goal_blocked, no_path or goal_outside), PlanningConfigError when
         there is no goal, map or start. With ``allow_probe`` a strict no_path is
         followed by a probe plan on the relaxed grid (``result.probe``); no_path then
-        means that even the relaxed grid does not connect start and goal."""
+        means that even the relaxed grid does not connect start and goal. With
+        ``allow_probe``, a goal the strict grid connects is searched on the relaxed grid
+        too (whose floor costs the same), and the probe plan wins when the strict plan
+        costs more than ``probe_detour_factor`` times as much: a long detour through
+        unknown cells round a wall that may hide a passage the sonars closed."""
+        res, crossing = self._search(start, now, allow_probe)
+        self._commit(res, crossing)
+        return res
+
+    def _commit(self, res: PlanResult, crossing) -> None:
+        """A search's result becomes the current path."""
+        self.path = res.poses
+        self.last_result = res
+        self.last_plan_ms = res.plan_time_ms
+        self._plan_map = (self._occupancy, self._geometry)  # update_map copies, never edits
+        self._probe_crossing = np.array(crossing).reshape(-1, 2) if res.probe else None
+
+    def _search(self, start, now: float, allow_probe: bool) -> tuple[PlanResult, list]:
+        """plan's search, leaving the current path alone: the result and the probe
+        crossing's points."""
         t0 = time.perf_counter()
         cfg = self.config
         if self.goal is None or self._occupancy is None:
@@ -555,6 +598,7 @@ class GoalPlanner:
                 g_cell = snapped
                 goal_snap = math.dist(goal, geo.cell_to_world(*g_cell))
         probe = False
+        detour = 0.0
         if blocked_from_afar or labels[s_cell] != labels[g_cell]:
             message = (f'goal {_xy(goal)} is blocked on a map seen from farther than '
                        f'{cfg.goal_confirm_m} m' if blocked_from_afar else
@@ -569,7 +613,15 @@ class GoalPlanner:
                                   'believed-occupied cells (collision and probe marks close '
                                   'the way)')
             cost, probe = relaxed, True
-        result = astar_plan(cost, s_cell, g_cell, cfg.search_factor)
+            result = astar_plan(cost, s_cell, g_cell, cfg.search_factor)
+        else:
+            result = astar_plan(cost, s_cell, g_cell, cfg.search_factor)
+            if allow_probe and math.isfinite(cfg.probe_detour_factor):
+                relaxed, _ = self._probe_grid((start, goal), now)
+                looked = astar_plan(relaxed, s_cell, g_cell, cfg.search_factor)
+                if result.cost > cfg.probe_detour_factor * looked.cost:
+                    detour = float(result.cost) * geo.resolution
+                    result, cost, probe = looked, relaxed, True
         if probe:
             corners = self._smooth_probe(result.path, cost, cspace)
             crossing = [geo.cell_to_world(*c) for c in result.path
@@ -592,13 +644,8 @@ class GoalPlanner:
         length = float(np.hypot(*np.diff(dense, axis=0).T).sum()) if len(dense) > 1 else 0.0
         ms = (time.perf_counter() - t0) * 1e3
         res = PlanResult(poses, length, float(result.cost) * geo.resolution, start_snap,
-                         goal_snap, result.expanded, ms, cost.shape, probe)
-        self.path = poses
-        self.last_result = res
-        self.last_plan_ms = ms
-        self._plan_map = (self._occupancy, self._geometry)  # update_map copies, never edits
-        self._probe_crossing = np.array(crossing).reshape(-1, 2) if probe else None
-        return res
+                         goal_snap, result.expanded, ms, cost.shape, probe, detour)
+        return res, (crossing if probe else [])
 
     # ------------------------------------------------------------------ views
 
@@ -736,7 +783,9 @@ class GoalPlanner:
         if r.probe:
             self.probes += 1
             self._probe_replans += bool(reason) and not exploring  # max_probes bounds it
-            notes.append(f'strict plan: no_path; probe {self.probes}/'
+            strict = (f'a detour costing {r.detour_cost:.1f}' if r.detour_cost
+                      else 'no_path')
+            notes.append(f'strict plan: {strict}; probe {self.probes}/'
                          f'{self.config.max_probes} across believed-occupied cells')
         if r.start_snap_m:
             notes.append(f'start in the inflated zone: searching from a passable cell '
@@ -750,11 +799,16 @@ class GoalPlanner:
 
     def _strict_while_probing(self, now: float) -> Update | None:
         """A new map while probing: the strict plan, published if it works now (the
-        robot looked and the map opened); else None and the probe path stays."""
+        robot looked and the map opened) and costs less than the probe plan (a detour
+        dearer than probe_detour_factor times the probe plan made the probe; one between
+        the two keeps it: no flapping); else None and the probe path stays."""
         try:
-            r = self.plan(now=now)
+            r, _ = self._search(None, now, allow_probe=False)
         except Unreachable:
-            return None                 # plan() leaves the probe path as it was
+            return None
+        if r.cost >= self.last_result.cost:
+            return None                 # a detour dearer than looking at the wall
+        self._commit(r, [])
         self.probing = False
         self.replans += 1
         self.last_replan_reason = 'probe_opened'

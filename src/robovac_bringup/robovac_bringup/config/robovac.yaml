@@ -139,8 +139,10 @@ astar_planner:
     min_replan_period_s: 1.0      # sim s between replans at least
     max_replans: 20               # per goal, then UNREACHABLE reason=retries
     max_collisions: 5             # per goal, then UNREACHABLE reason=collisions
+    max_goal_time_s: 120.0        # sim s per goal, then UNREACHABLE reason=timeout (0: no limit)
     max_probes: 6                 # probe plans per goal after a strict no_path (0: off)
     probe_cost: 30.0              # per cell length of believed-occupied cells in a probe plan
+    probe_detour_factor: 1.3      # probe, too, where the strict plan costs 1.3x the probe plan
     goal_confirm_m: 1.0           # a blocked goal farther than this is probed, not given up
     probe_mark_radius_m: 0.15     # occupied cells this near a probe mark: confirmed, not probed again
     check_period_s: 0.1           # wall s between checks for a replan the rate limit deferred
