@@ -185,6 +185,25 @@ def test_a_robot_whose_cliff_sensors_marked_a_hole_ahead_plans_away_from_it():
     assert u.status == 'UNREACHABLE goal=0.600,1.500 reason=start_blocked'
 
 
+def test_a_robot_standing_in_the_drop_marks_it_made_backs_out_of_them():
+    """living_room, bench-motion (cf9b859, seed 0): backing off the hole's edge with
+    both cliff sensors over it, the robot left a block of drop marks that began a cell
+    or two behind its estimated centre; every straight line out crossed a marked cell, and
+    it was start_blocked for two goals."""
+    occ = room()
+    x, y = 3.0, 1.5                                   # facing +x, the hole beyond
+    occ[cell(0, y - 0.12)[0]:cell(0, y + 0.12)[0] + 1,
+        cell(x - 0.075, 0)[1]:cell(x + 0.20, 0)[1] + 1] = OCCUPIED
+    p, u = ready(occ, pose=(x, y, 0.0), goal=(0.6, 1.5))
+    assert check_status(u.status) == 'PLANNED', u.status
+    assert u.path[1, 0] < x - 0.1 and (u.path[1:, 0] < x).all()   # back, off the hole
+    # the block under the robot's whole front half: no way out but across it
+    occ[cell(0, y - 0.12)[0]:cell(0, y + 0.12)[0] + 1,
+        cell(x - 0.12, 0)[1]:cell(x + 0.20, 0)[1] + 1] = OCCUPIED
+    p, u = ready(occ, pose=(x, y, 0.0), goal=(0.6, 1.5))
+    assert u.status == 'UNREACHABLE goal=0.600,1.500 reason=start_blocked'
+
+
 def test_goal_too_close_to_an_obstacle_snaps_within_goal_snap_else_goal_blocked():
     occ = room()
     occ[28:32, 58:62] = OCCUPIED            # a 20 cm box at (2.9..3.1, 1.4..1.6)

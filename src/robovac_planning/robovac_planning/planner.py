@@ -1011,14 +1011,20 @@ class GoalPlanner:
 
     def _snap_start(self, cspace, start, cell):
         """Nearest passable cell to the start within start_snap_m that a straight line
-        from the start reaches without crossing an occupied cell (other than the one the
-        robot stands in); None if there is none. The nearest passable cell alone may lie
-        across a line of drop marks: the cliff sensors of a robot creeping at a hole
-        mark a bar on each side of it, and the way out is back between them, not over
-        one."""
+        from the start reaches without crossing an occupied cell (other than those under
+        the inner half of the robot's body); None if there is none. The nearest
+        passable cell alone may lie across a line of drop marks: the cliff sensors of a
+        robot creeping at a hole mark a bar on each side of it, and the way out is back
+        between them, not over one. Cells within half the radius of the robot's centre
+        hold nothing the robot is not standing on: a mark there is the estimate's error
+        (bench-motion living_room: drop marks made while the robot backed off the hole's
+        edge lay 2-5 cm behind its estimated centre, and every line out crossed one)."""
         occupied = cspace.clearance_m <= 0.0
+        geo = cspace.geometry
+        body = 0.5 * cspace.config.robot_radius_m
         for snapped in _passable_near(cspace, start, cell, self.config.start_snap_m):
-            if not any(occupied[c] for c in segment_cells(cell, snapped)[1:]):
+            if not any(occupied[c] and math.dist(geo.cell_to_world(*c), start) > body
+                       for c in segment_cells(cell, snapped)[1:]):
                 return snapped
         return None
 
