@@ -722,7 +722,7 @@ class GoalPlanner:
         (-1, or uncertain: a wall the mapper has not confirmed from near), and no
         such cell has excused a replan of this goal before (all found are remembered):
         such a replan is exploration, which max_replans does not bound; each needs a cell
-        never seen occupied before, so the map's size does."""
+        that has not excused one before, so the map's size does."""
         if self._plan_map is None or self._occupancy is None:
             return False
         occ, geo = self._occupancy, self._geometry
