@@ -616,7 +616,11 @@ class GoalPlanner:
             result = astar_plan(cost, s_cell, g_cell, cfg.search_factor)
         else:
             result = astar_plan(cost, s_cell, g_cell, cfg.search_factor)
-            if allow_probe and math.isfinite(cfg.probe_detour_factor):
+            # no probe plan costs less than the straight line on the cheapest floor:
+            # a strict plan within the factor of that is kept without the second search
+            cheapest = min(cfg.cspace.free_cost, cfg.cspace.unknown_cost)
+            if allow_probe and result.cost > (cfg.probe_detour_factor * cheapest
+                                              * math.dist(s_cell, g_cell)):
                 relaxed, _ = self._probe_grid((start, goal), now)
                 looked = astar_plan(relaxed, s_cell, g_cell, cfg.search_factor)
                 if result.cost > cfg.probe_detour_factor * looked.cost:
@@ -1058,7 +1062,8 @@ class GoalPlanner:
             cells.extend(segment_cells(geo.world_to_cell(*a), geo.world_to_cell(*b))[1:])
         return cells
 
-    def _path_blocked(self, cspace: ConfigurationSpace, crossing=None):
+    def _path_blocked(self, cspace: ConfigurationSpace,
+                      crossing=None) -> tuple[float, float] | None:
         """Where (x, y) the rest of the path, from the robot on, first crosses an
         impassable cell, or None. The
         leading impassable cells within start_snap_m of the robot are excused when the
