@@ -1,4 +1,4 @@
-"""A* benchmark: robovac_planning's pure-Python A* next to pyastar2d (C++) on the same grids.
+"""A* benchmark: robovac_planning's numba-compiled A* next to pyastar2d (C++) on the same grids.
 
     .venv/bin/python benchmarks/astar.py [--quick] [--runs 5] [--out out/bench/astar]
 
@@ -8,7 +8,8 @@ configuration space (config_space.inflate, default parameters: radius 0.165 + ma
 0.02 m, soft cost near walls, unknown cost 3), and planned across between a few
 far-apart free cells. Every time is the median CPU time (time.process_time) of
 ``--runs`` calls and includes all per-call preparation (our SearchGrid, pyastar2d's
-flatten and checks).
+flatten and checks), not the one-off compilation of our loop by numba, which is done
+first and printed.
 
 pyastar2d 1.1.4's convention (its astar.cpp): moving into cell v costs weights[v] for
 an edge *and* for a diagonal move (no sqrt 2), diagonals may cut corners, the
@@ -43,7 +44,7 @@ from functools import partial
 from pathlib import Path
 
 import numpy as np
-from robovac_planning.astar import astar, plan
+from robovac_planning.astar import astar, plan, warm_up
 from robovac_planning.config_space import (
     OCCUPIED,
     UNKNOWN,
@@ -249,6 +250,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     runs, pairs = (1, 1) if args.quick else (args.runs, args.pairs)
     rng = np.random.default_rng(args.seed)
+    t0 = time.perf_counter()
+    warm_up()                   # numba compiles the loop (or loads it from its cache) once
+    compile_s = time.perf_counter() - t0
     rooms = {}
     for area in ROOMS:
         rooms[area] = bench_room(area, rng, runs, pairs, args.sweep)
@@ -256,7 +260,8 @@ def main(argv=None) -> int:
     ms = 1e3
     print(f'A* on the configuration space: {pairs} start/goal pairs per room, each timed as '
           f'the median of {runs} calls; times are medians over the pairs, ratio = total '
-          f'ours / total pyastar2d (aim <= {AIM_RATIO:g}), worst = worst single pair')
+          f'ours / total pyastar2d (aim <= {AIM_RATIO:g}), worst = worst single pair; '
+          f'compiling our loop took {compile_s:.2f} s before (not timed below)')
     head = (f'{"room":>6} {"grid":>6} {"cells":>6} | {"pyastar2d":>9} {"ours":>8} '
             f'{"ratio":>6} {"worst":>6}')
     print('\nsame graph as pyastar2d (diagonal = 1 x weight, corners cut, Chebyshev h)')
@@ -300,6 +305,7 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     result = {'resolution_m': RES, 'search_factor': FACTOR, 'runs': runs, 'pairs': pairs,
               'seed': args.seed, 'aim_ratio': AIM_RATIO, 'match_rtol': MATCH_RTOL,
+              'compile_s': compile_s,
               'pyastar2d_version': getattr(pyastar2d, '__version__', '1.1.4'),
               'rooms': {str(k): v for k, v in rooms.items()}}
     (args.out / 'results.json').write_text(json.dumps(result, indent=1, default=float))

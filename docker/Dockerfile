@@ -5,7 +5,7 @@
 FROM ros:jazzy-ros-base
 
 RUN apt-get update && apt-get install -y --no-install-recommends \
-        python3-pip python3-numpy python3-scipy python3-yaml python3-shapely python3-pil \
+        python3-pip python3-numpy python3-scipy python3-numba python3-yaml python3-shapely python3-pil \
         ros-jazzy-rosbag2-storage-mcap \
     && rm -rf /var/lib/apt/lists/*
 # Not packaged for Debian/Ubuntu: from PyPI, pinned as in requirements.txt.

@@ -16,7 +16,7 @@ setup(
     ],
     # ROS 2 itself (rclpy, the message packages) is deliberately absent: on a real
     # install it comes from apt, in the venv from requirements-ros.txt.
-    install_requires=['numpy', 'scipy'],
+    install_requires=['numpy', 'scipy', 'numba'],
     zip_safe=True,
     maintainer='robovac developers',
     maintainer_email='robovac-dev@example.com',

@@ -5,9 +5,8 @@ the open queue O, h is the Euclidean distance to the goal (the seed's heuristic;
 octile distance, exact on an empty 8-connected grid, is offered too). The most
 promising node of O moves to the closed set C; each of its neighbours not in C whose
 cost drops through it gets the node as its new parent (the re-parenting of the seed's
-figure 10). O is a binary heap (heapq) without decrease-key, so re-parenting pushes a
-second, cheaper entry and the stale one is skipped when it surfaces: C already holds
-its node.
+figure 10). O is a binary heap without decrease-key, so re-parenting pushes a second,
+cheaper entry and the stale one is skipped when it surfaces: C already holds its node.
 
 Graph: 8-connected cells; entering cell v from a neighbour costs ``step * cost[v]``,
 step 1 for an edge move and ``diagonal_cost`` (sqrt 2) for a diagonal one, with
@@ -18,26 +17,23 @@ inflated obstacle between two grid points. The heuristic is scaled by the cheape
 passable cost, so it never overestimates and, being a metric no longer than one
 step between neighbours, is consistent: a closed node's g is final.
 
-Speed, in pure Python: the grid is padded with an impassable border (no bounds
-checks), flattened, and for each cell the set of allowed moves (passable target, no
-corner cut) is precomputed with numpy as an 8-bit mask (low nibble: edge moves, high
-nibble: diagonals) that indexes a table of (flat offsets, entering costs) for its edge
-and its diagonal moves, so the inner loop touches only legal neighbours and needs no
-multiplication; g is a flat list, the closed set a bytearray, the parents a dict of
-the touched nodes, the entering costs memoryviews of the padded array (list-speed
-indexing without an O(n) conversion): all far cheaper to index than numpy scalars.
-That leaves about 1.4 us per expansion in CPython 3.11, of which the heap's tuple
-comparisons take some 40%: 10-20x what pyastar2d's C++ needs per query on the same
-graph (benchmarks/astar.py). ``SearchGrid`` keeps the preparation for repeated queries
-on one map. ``plan`` searches the min-pooled coarse grid first and then the fine grid
-only inside the coarse path's corridor: under half the expansions, 6-10x pyastar2d.
+Speed: the loop (``_astar_core``) is compiled by numba, on the grid padded with an
+impassable border (no bounds checks) and flattened, with the open queue a binary heap
+of (f, h, node) rows in one float array (an entry is one cache line, moved rather than
+swapped as it sifts). About 0.2 us an expansion with the call's preparation, 2-3x the
+time of pyastar2d's C++ on the same graph (benchmarks/astar.py); the same loop in
+CPython took 1.4-2 us. The first call in an installation compiles it (about 4 s; 0.2 s
+from numba's cache on disk after): ``warm_up`` does that where a node starts.
+``SearchGrid`` keeps the padded grid for repeated queries on one map. ``plan``
+searches the min-pooled coarse grid first and then the fine grid only inside the
+coarse path's corridor: under half the expansions.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from heapq import heappop, heappush
 
+import numba
 import numpy as np
 
 from .config_space import (
@@ -49,8 +45,8 @@ from .config_space import (
 SQRT2 = math.sqrt(2.0)
 HEURISTICS = ('euclidean', 'octile', 'zero')
 
-# (dy, dx) of the eight moves; bit k of a cell's mask allows move k: the low four bits
-# the edge moves, the high four the diagonal ones
+# (dy, dx) of the eight moves, in the order the loop tries them: the four edge moves,
+# then the four diagonal ones
 EDGE_MOVES = ((-1, 0), (0, -1), (0, 1), (1, 0))
 DIAGONAL_MOVES = ((-1, -1), (-1, 1), (1, -1), (1, 1))
 MOVES = EDGE_MOVES + DIAGONAL_MOVES
@@ -82,15 +78,6 @@ class AStarResult:
     expanded: int
 
 
-def _subsets(moves, width: int) -> list:
-    """For each 4-bit mask over ``moves``, the flat offsets of the moves it allows (built
-    by doubling: the masks with bit k set are those without it plus move k)."""
-    subsets = [()]
-    for dy, dx in moves:
-        subsets += [s + (dy * width + dx,) for s in subsets]
-    return subsets
-
-
 def _cell(cell, shape, what: str) -> tuple[int, int]:
     try:
         iy, ix = (int(c) for c in cell)
@@ -102,7 +89,7 @@ def _cell(cell, shape, what: str) -> tuple[int, int]:
 
 
 class SearchGrid:
-    """A cost grid prepared for A* queries (the moves of every cell precomputed).
+    """A cost grid prepared for A* queries (padded and flattened once).
 
     diagonal_cost: step length of a diagonal move, in [1, 2] (sqrt 2: Euclidean
     geometry; 1: pyastar2d's convention, every move costs the entered cell's weight).
@@ -117,41 +104,14 @@ class SearchGrid:
         self.diagonal_cost = float(diagonal_cost)
         self.corner_cutting = bool(corner_cutting)
         h, w = cost.shape
-        W = self._width = w + 2
+        self._width = W = w + 2
         padded = np.full((h + 2, w + 2), np.inf)
         padded[1:-1, 1:-1] = cost
+        self._cost = padded.ravel()
         lowest = float(cost.min())          # inf only when nothing is passable
         self.min_cost = lowest if math.isfinite(lowest) else 1.0
-        # move masks on the flattened padded grid: contiguous 1-D slices, where a move
-        # (dy, dx) is the flat offset dy * W + dx. ``inner`` covers every cell that has
-        # all eight neighbours inside the array: the grid's cells, and border cells
-        # whose (meaningless) masks are never read since no search reaches them
-        n = padded.size
-        ok = np.isfinite(padded).ravel().view(np.uint8)
-        a, b = W + 1, n - W - 1
-
-        def ok_at(dy, dx):
-            return ok[a + dy * W + dx:b + dy * W + dx]
-
-        mask = np.zeros(n, dtype=np.uint8)
-        inner = mask[a:b]
-        for k, (dy, dx) in enumerate(MOVES):
-            allowed = ok_at(dy, dx)
-            if dy and dx and not corner_cutting:
-                allowed = allowed & ok_at(dy, 0) & ok_at(0, dx)
-            inner |= allowed << k
-        # what entering a cell costs by an edge and by a diagonal move. A memoryview
-        # indexes like a list (a Python float per item) without the O(n) conversion of
-        # tolist(), which would cost more than it saves; the mask is bytes
-        self._cost = memoryview(padded.ravel())
-        diagonal = self._cost if self.diagonal_cost == 1.0 else \
-            memoryview((padded * self.diagonal_cost).ravel())
-        self._mask = mask.tobytes()
-        # per mask: ((edge offsets, edge entering cost), (diagonal offsets, diagonal
-        # entering cost)), so the loop needs no multiplication and no move kind test
-        edges = [(offsets, self._cost) for offsets in _subsets(EDGE_MOVES, W)]
-        diagonals = [(offsets, diagonal) for offsets in _subsets(DIAGONAL_MOVES, W)]
-        self._moves = tuple((e, d) for d in diagonals for e in edges)   # index: mask
+        self._row_steps = np.array([dy * W for dy, _ in MOVES], dtype=np.int64)
+        self._column_steps = np.array([dx for _, dx in MOVES], dtype=np.int64)
 
     def passable(self, cell) -> bool:
         return math.isfinite(self._cost[(cell[0] + 1) * self._width + cell[1] + 1])
@@ -173,92 +133,146 @@ class SearchGrid:
         W = self._width
         s = (sy + 1) * W + sx + 1
         t = (gy + 1) * W + gx + 1
-        cost = self._cost
-        if not math.isfinite(cost[s]):
+        if not math.isfinite(self._cost[s]):
             raise Unreachable('start_blocked', f'start {(sy, sx)} is impassable')
-        if not math.isfinite(cost[t]):
+        if not math.isfinite(self._cost[t]):
             raise Unreachable('goal_blocked', f'goal {(gy, gx)} is impassable')
         if s == t:
             return AStarResult([(sy, sx)], 0.0, 0)
         budget = max_expansions if max_expansions is not None else -1
-        path_cost, parent, expanded = _astar_core(
-            cost, self._mask, self._moves, W, s, t, heuristic, self.min_cost,
-            self.diagonal_cost, budget)
-        if path_cost is None:
+        path_cost, flat_path, expanded = _astar_core(
+            self._cost, self._row_steps, self._column_steps, W, s, t,
+            HEURISTICS.index(heuristic), self.min_cost, self.diagonal_cost, self.corner_cutting,
+            budget)
+        if flat_path.size == 0:
             reason = 'budget' if expanded == budget else 'no_path'
             raise Unreachable(reason, f'goal {(gy, gx)} not reached from {(sy, sx)} after '
                               f'{expanded} expansions')
-        path = []
-        v = t
-        while v != -1:
-            iy, ix = divmod(v, W)
-            path.append((iy - 1, ix - 1))
-            v = parent[v]
-        path.reverse()
+        iy, ix = np.divmod(flat_path, W)
+        path = list(zip((iy - 1).tolist(), (ix - 1).tolist()))
         return AStarResult(path, path_cost, expanded)
 
 
-def _astar_core(cost, mask, moves, W, s, t, heuristic, min_cost, diag, budget):
-    """The loop. Returns (cost of the goal or None, parent map, expansions).
+@numba.njit(cache=True, inline='always')
+def _heuristic(v, W, tx, ty, kind, hs, d1):
+    """h of flat cell v: hs times the Euclidean (kind 0) or octile (1) distance to the
+    goal (tx, ty), or 0 (2). sqrt of an exact integer sum: correctly rounded."""
+    vy = v // W
+    vx = v - vy * W
+    ax = abs(vx - tx)
+    ay = abs(vy - ty)
+    if kind == 0:
+        return hs * math.sqrt(float(ax * ax + ay * ay))
+    if kind == 1:
+        return hs * (ax + d1 * ay if ax > ay else ay + d1 * ax)
+    return 0.0
 
-    cost: padded flat costs (only for its length); mask: a move mask per cell; moves: per
-    mask the (offsets, entering costs) of its edge and of its diagonal moves."""
-    n = len(cost)
-    inf = math.inf
-    g = [inf] * n
-    parent = {s: -1}                # only touched nodes: cheaper than an n-list to build
-    closed = bytearray(n)
-    ty, tx = divmod(t, W)
-    hs = min_cost
+
+@numba.njit(cache=True, inline='always')
+def _before(fi, hi, vi, fj, hj, vj):
+    """Heap order of entries (f, h, node)."""
+    if fi != fj:
+        return fi < fj
+    if hi != hj:
+        return hi < hj
+    return vi < vj
+
+
+@numba.njit(cache=True, nogil=True)
+def _astar_core(cost, row_steps, column_steps, W, s, t, kind, hs, diag, corner_cutting, budget):
+    """The loop on the padded flat grid. Returns (cost of the goal, the path as flat
+    cells from s to t (empty if not found), expansions).
+
+    Move k (edges for k < 4) goes from u to v = u + row_steps[k] + column_steps[k]
+    (dy * W and dx). It is allowed when v is passable and, for a diagonal without
+    corner cutting, so are both cells it passes between, u + its row step and u + its
+    column step.
+
+    The open queue is a binary heap of rows (f, h, node) ordered by f, then h (among
+    equal f the node nearer the goal first, which on open floor walks straight down
+    one of the many equally cheap paths), then node: a strict order, since a node is
+    pushed again only cheaper. Node numbers are exact in float64."""
+    n = cost.size
+    g = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int64)
+    closed = np.zeros(n, dtype=np.bool_)
+    ty = t // W
+    tx = t - ty * W
     d1 = diag - 1.0
-    hypot = math.hypot
-    push, pop = heappush, heappop
-    euclidean = heuristic == 'euclidean'
-    octile = heuristic == 'octile'
+    heap = np.empty((1024, 3))
     g[s] = 0.0
-    sy, sx = divmod(s, W)
-    if euclidean:
-        h0 = hs * hypot(sx - tx, sy - ty)
-    elif octile:
-        ax, ay = abs(sx - tx), abs(sy - ty)
-        h0 = hs * (ax + d1 * ay if ax > ay else ay + d1 * ax)
-    else:
-        h0 = 0.0
-    # entries (f, h, node): among equal f the node nearer the goal first, which on
-    # open floor walks straight down one of the many equally cheap paths
-    heap = [(h0, h0, s)]
+    h0 = _heuristic(s, W, tx, ty, kind, hs, d1)
+    heap[0, 0], heap[0, 1], heap[0, 2] = h0, h0, s
+    size = 1
     expanded = 0
-    while heap:
-        _, _, u = pop(heap)
+    while size > 0:
+        u = int(heap[0, 2])             # pop the root: the last entry sifts down
+        size -= 1
+        if size > 0:
+            lf, lh, lv = heap[size, 0], heap[size, 1], heap[size, 2]
+            i = 0
+            while True:
+                c = 2 * i + 1
+                if c >= size:
+                    break
+                if c + 1 < size and _before(heap[c + 1, 0], heap[c + 1, 1], heap[c + 1, 2],
+                                            heap[c, 0], heap[c, 1], heap[c, 2]):
+                    c += 1
+                if not _before(heap[c, 0], heap[c, 1], heap[c, 2], lf, lh, lv):
+                    break
+                heap[i, 0], heap[i, 1], heap[i, 2] = heap[c, 0], heap[c, 1], heap[c, 2]
+                i = c
+            heap[i, 0], heap[i, 1], heap[i, 2] = lf, lh, lv
         if closed[u]:
-            continue                # stale entry of a re-parented node
+            continue                    # stale entry of a re-parented node
         if u == t:
-            return g[t], parent, expanded
+            length = 1
+            v = t
+            while v != s:
+                v = parent[v]
+                length += 1
+            path = np.empty(length, dtype=np.int64)
+            v = t
+            for k in range(length - 1, -1, -1):
+                path[k] = v
+                v = parent[v]
+            return g[t], path, expanded
         if expanded == budget:
-            return None, parent, expanded
-        closed[u] = 1
+            break
+        closed[u] = True
         expanded += 1
         gu = g[u]
-        for offsets, entering in moves[mask[u]]:
-            for off in offsets:
-                v = u + off
-                if closed[v]:
-                    continue        # in C: its g is final (h is consistent)
-                ng = gu + entering[v]
-                if ng < g[v]:
-                    g[v] = ng       # eqs 3.70-3.71: new g, new parent
-                    parent[v] = u
-                    vy, vx = divmod(v, W)
-                    if euclidean:
-                        hv = hs * hypot(vx - tx, vy - ty)
-                    elif octile:
-                        ax = abs(vx - tx)
-                        ay = abs(vy - ty)
-                        hv = hs * (ax + d1 * ay if ax > ay else ay + d1 * ax)
-                    else:
-                        hv = 0.0
-                    push(heap, (ng + hv, hv, v))
-    return None, parent, expanded
+        for k in range(8):
+            v = u + row_steps[k] + column_steps[k]
+            if closed[v] or not math.isfinite(cost[v]):
+                continue                # in C: its g is final (h is consistent)
+            if k < 4:
+                ng = gu + cost[v]
+            else:
+                if not corner_cutting and not (math.isfinite(cost[u + row_steps[k]])
+                                               and math.isfinite(cost[u + column_steps[k]])):
+                    continue
+                ng = gu + cost[v] * diag
+            if ng < g[v]:
+                g[v] = ng               # eqs 3.70-3.71: new g, new parent
+                parent[v] = u
+                hn = _heuristic(v, W, tx, ty, kind, hs, d1)
+                if size == heap.shape[0]:
+                    bigger = np.empty((2 * size, 3))
+                    bigger[:size] = heap
+                    heap = bigger
+                nf = ng + hn            # push: sift up
+                fv = float(v)
+                i = size
+                size += 1
+                while i > 0:
+                    p = (i - 1) // 2
+                    if not _before(nf, hn, fv, heap[p, 0], heap[p, 1], heap[p, 2]):
+                        break
+                    heap[i, 0], heap[i, 1], heap[i, 2] = heap[p, 0], heap[p, 1], heap[p, 2]
+                    i = p
+                heap[i, 0], heap[i, 1], heap[i, 2] = nf, hn, fv
+    return np.inf, np.empty(0, dtype=np.int64), expanded
 
 
 def astar(cost_grid, start, goal, *, heuristic: str = 'euclidean',
@@ -272,6 +286,12 @@ def astar(cost_grid, start, goal, *, heuristic: str = 'euclidean',
     """
     return SearchGrid(cost_grid, diagonal_cost, corner_cutting).search(
         start, goal, heuristic, max_expansions)
+
+
+def warm_up() -> None:
+    """Compile the search loop now, so a node's first plan is not late: about 4 s the
+    first time in an installation, 0.2 s from numba's cache on disk after."""
+    astar(np.ones((3, 3)), (0, 0), (2, 2))
 
 
 def _min_pool(cost: np.ndarray, factor: int) -> np.ndarray:

@@ -27,6 +27,7 @@ from robovac_sim.nodes.qos import LATCHED
 from robovac_sim.ros_params import Param, declare_parameters, positive, run_node
 from std_msgs.msg import String
 
+from .astar import warm_up as warm_up_astar
 from .config_space import CSpaceConfig, GridGeometry, PlanningConfigError
 from .planner import (
     IDLE,
@@ -129,6 +130,7 @@ class AStarPlannerNode(Node):
         try:
             self.p = declare_parameters(self, PARAMS)
             self.core = GoalPlanner(config_from(self.p))
+            warm_up_astar()             # before the subscriptions: the sim waits for those
         except PlanningConfigError as err:
             self.destroy_node()
             raise SystemExit(f'{NAME}: invalid parameters: {err}') from None
