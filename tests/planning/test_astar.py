@@ -239,6 +239,19 @@ def test_zero_heuristic_is_dijkstra_and_expands_more():
     assert math.isclose(astar(cost, (0, 0), (0, 39)).cost, 39.0)
 
 
+def test_the_open_queue_grows_past_its_first_allocation():
+    """The compiled loop's heap starts with room for 1024 entries and doubles: a
+    Dijkstra search (h = 0) from the middle of a 200 x 200 grid of random costs holds
+    some 1700 entries at once (counted with the CPython loop it replaced) and must
+    still find the reference's cost to the corner."""
+    rng = np.random.default_rng(7)
+    cost = 1.0 + 9.0 * rng.random((200, 200))
+    result = astar(cost, (100, 100), (0, 0), heuristic='zero')
+    assert result.cost == pytest.approx(reference_costs(cost, (100, 100))[0, 0], abs=1e-6)
+    assert result.expanded > 30000
+    check_path_legal(cost, result.path)
+
+
 @pytest.mark.parametrize('shape', [(1, 1), (1, 12), (12, 1), (2, 9), (9, 2), (3, 3)])
 def test_thin_grids_match_the_reference(shape):
     """The padded, flattened grid has no bounds checks: one-row and one-column grids
