@@ -8,8 +8,9 @@
    with three seeds. The planned centre path keeps >= 0.3 m from every wall, obstacle
    and hole (shapely); the run's metrics.json reports its collisions.
 2. Replays each run's /odometry/filtered, /sonar/* and /cliff/* (and /vacuum) from the
-   bag in bag-time order through ``OccupancyMapper``, each reading placed at the latest
-   UKF pose, for every model in ``MODELS``: 'raw' is eqs 3.47-3.51 as the seed writes
+   bag in bag-time order through ``OccupancyMapper``, each reading placed at the UKF's
+   pose interpolated at its stamp (as the node does, ``PoseSync``), for every model in
+   ``MODELS``: 'raw' is eqs 3.47-3.51 as the seed writes
    them (no consensus, a missing echo clears out to max range), 'improved' the
    defaults. 'improved_gt_pose' is the improved model on ground-truth poses
    (interpolated at each reading's stamp), to see how much of the error is the pose's.
@@ -51,6 +52,7 @@ from lockstep_runs import (
 from robovac_mapping.inverse_sonar_model import SonarInverseModel, SonarModelConfig
 from robovac_mapping.log_odds_grid import GridConfig, LogOddsGrid
 from robovac_mapping.mapper import MapperConfig, OccupancyMapper
+from robovac_mapping.pose_sync import PoseSync
 from robovac_sim.evaluation import (
     MAP_FREE_MAX,
     MAP_OCCUPIED_MIN,
@@ -183,23 +185,40 @@ def gt_poses(events: list[tuple], gt_odom: np.ndarray) -> list:
             for x, y, a, ok in zip(xs, ys, yaws, known)]
 
 
-def replay(events: list[tuple], sonar: SonarModelConfig, poses=None) -> OccupancyMapper:
-    """Feed the events through a mapper; each reading at the latest pose event's pose,
-    or, with ``poses`` (one per event), at its own."""
+def replay(events: list[tuple], sonar: SonarModelConfig, poses=None,
+           observe=None) -> OccupancyMapper:
+    """Feed the events through a mapper as the occupancy_grid node does: each reading at
+    the UKF's pose interpolated at its stamp (``PoseSync``), or, with ``poses`` (one per
+    event), at its own. ``observe(kind, t, name, value, pose, mapper)``, if given, is
+    called after each reading is fused."""
     mapper = OccupancyMapper(MapperConfig(sonar=sonar))
-    pose, vacuum = None, False
-    for i, (kind, _, name, value) in enumerate(events):
+    sync = PoseSync()
+    vacuum, seen_pose = False, False
+
+    def fuse(kind, t, name, value, at):
+        if kind == 'sonar':
+            mapper.on_sonar(name, value, at)
+        else:
+            mapper.on_cliff(name, value, at)
+        if observe is not None:
+            observe(kind, t, name, value, at, mapper)
+
+    for i, (kind, t, name, value) in enumerate(events):
         if kind == 'vacuum':
             vacuum = value
         elif kind == 'pose':
             pose = value if poses is None else poses[i]
             mapper.on_pose(pose, vacuum)
-        elif pose is not None:           # as the node: nothing is mapped before a pose
-            at = pose if poses is None else poses[i]
-            if kind == 'sonar':
-                mapper.on_sonar(name, value, at)
-            else:
-                mapper.on_cliff(name, value, at)
+            seen_pose = True
+            if poses is None:
+                for (k, tr, n, v), at in sync.add_pose(t, pose):
+                    fuse(k, tr, n, v, at)
+        elif poses is not None:
+            if seen_pose:                # as the node: nothing is mapped before a pose
+                fuse(kind, t, name, value, poses[i])
+        else:
+            for (k, tr, n, v), at in sync.add_reading(t, (kind, t, name, value)):
+                fuse(k, tr, n, v, at)
     return mapper
 
 

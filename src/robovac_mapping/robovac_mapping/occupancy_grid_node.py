@@ -1,6 +1,8 @@
 """occupancy_grid node: the seed's log-odds map (eqs 3.46-3.51) from the three sonars
 placed at the UKF's pose, drops from the cliff sensors, and the coverage map of the
 brush -> /map and /coverage_map (reliable, transient local, as interfaces.md says).
+Each reading is placed at the UKF's pose interpolated at the reading's stamp
+(pose_sync.py says why), so it waits for the pose of its tick.
 
 Maps are saved in map_server format (``map_path``: <stem>.yaml/.pgm and
 <stem>_coverage.yaml/.pgm) every ``save_period_s`` and on shutdown; a saved map is
@@ -32,13 +34,14 @@ from .errors import MappingError
 from .inverse_sonar_model import SonarModelConfig
 from .log_odds_grid import GridConfig
 from .mapper import MapperConfig, OccupancyMapper
+from .pose_sync import PoseSync, PoseSyncConfig
 
 SENSOR_QOS = QoSProfile(history=qos_profile_sensor_data.history, depth=50,   # see ukf_node
                         reliability=qos_profile_sensor_data.reliability,
                         durability=qos_profile_sensor_data.durability)
 MAP_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-_MAPPER, _GRID, _SONAR = MapperConfig(), GridConfig(), SonarModelConfig()
+_MAPPER, _GRID, _SONAR, _SYNC = MapperConfig(), GridConfig(), SonarModelConfig(), PoseSyncConfig()
 
 
 def _table(prefix: str, config) -> list[Param]:
@@ -54,7 +57,8 @@ def _table(prefix: str, config) -> list[Param]:
     return out
 
 
-PARAMS = _table('grid', _GRID) + _table('sonar_model', _SONAR) + _table('mapper', _MAPPER)
+PARAMS = (_table('grid', _GRID) + _table('sonar_model', _SONAR) + _table('mapper', _MAPPER)
+          + _table('pose_sync', _SYNC))
 for _name, (_x, _y, _yaw) in _MAPPER.sonar_mounts.items():
     PARAMS += [Param(f'mounts.sonar_{_name}.{k}', v, f'sonar_{_name} in base_link (m, rad)',
                      finite, 'a finite number') for k, v in (('x', _x), ('y', _y), ('yaw', _yaw))]
@@ -90,6 +94,8 @@ class OccupancyGridNode(Node):
                              cliff_mounts={n: tuple(p[f'mounts.cliff_{n}.{k}'] for k in 'xy')
                                            for n in _MAPPER.cliff_mounts})
             self.mapper = OccupancyMapper(config)
+            self.sync = PoseSync(PoseSyncConfig(**{f.name: p[f'pose_sync.{f.name}']
+                                                   for f in fields(PoseSyncConfig)}))
             start = p['load_map']
             if not start and p['resume'] and Path(f"{p['map_path']}.yaml").exists():
                 start = f"{p['map_path']}.yaml"
@@ -128,20 +134,29 @@ class OccupancyGridNode(Node):
             return
         self.pose, self.t = pose, stamp_s(msg.header.stamp)
         self.mapper.on_pose(pose, self.vacuum)
+        self._fuse(self.sync.add_pose(self.t, pose))
 
     def _on_vacuum(self, msg: Bool) -> None:
         self.vacuum = bool(msg.data)
 
     def _on_sonar(self, msg: Range) -> None:
         name = sensor_name(msg.header.frame_id, 'sonar_')
-        if self.pose is None or not self.mapper.on_sonar(name, float(msg.range), self.pose):
-            self.bad_messages += self.pose is not None
+        self._fuse(self.sync.add_reading(stamp_s(msg.header.stamp),
+                                         ('sonar', name, float(msg.range))))
 
     def _on_cliff(self, msg: Range) -> None:
         name = sensor_name(msg.header.frame_id, 'cliff_')
-        if self.pose is not None and self.mapper.on_cliff(name, float(msg.range), self.pose):
-            self.get_logger().warn(f'drop seen by cliff_{name}: marked on the map',
-                                   throttle_duration_sec=2.0)
+        self._fuse(self.sync.add_reading(stamp_s(msg.header.stamp),
+                                         ('cliff', name, float(msg.range))))
+
+    def _fuse(self, ready: list) -> None:
+        """Readings paired with the pose of their stamp, into the map."""
+        for (kind, name, range_m), pose in ready:
+            if kind == 'sonar':
+                self.bad_messages += not self.mapper.on_sonar(name, range_m, pose)
+            elif self.mapper.on_cliff(name, range_m, pose):
+                self.get_logger().warn(f'drop seen by cliff_{name}: marked on the map',
+                                       throttle_duration_sec=2.0)
 
     def _publish_maps(self) -> None:
         grid, occupancy = self.mapper.grid, self.mapper.occupancy()
@@ -160,7 +175,9 @@ class OccupancyGridNode(Node):
         status.message = 'ignored bad input' if self.bad_messages else 'ok'
         occupancy = self.mapper.occupancy()
         cell_m2 = self.mapper.grid.resolution ** 2
-        values = dict(self.mapper.counts, bad_messages=self.bad_messages,
+        values = dict(self.mapper.counts, **{f'pose_sync_{k}': v
+                                             for k, v in self.sync.counts.items()},
+                      bad_messages=self.bad_messages,
                       mapped_free_area_m2=round(float(((occupancy >= 0) & (occupancy <= 25))
                                                       .sum()) * cell_m2, 3),
                       grid_cells=int(occupancy.size))

@@ -116,6 +116,9 @@ occupancy_grid:
       repeat_distance_m: 0.01     # a sonar this close to where it was, turned less than
       repeat_angle_rad: 0.02      # this, reading a range within repeat_range_m of its
       repeat_range_m: 0.08        # first: the k-th such reading weighs 1/k (0: off)
+    pose_sync:                    # pose_sync.PoseSyncConfig: each reading at its stamp's pose
+      history_s: 2.0              # UKF poses kept (stamp span) for readings to look up
+      max_wait_s: 1.0             # a reading waits at most this for the pose of its stamp
     mounts:                       # base_link, m and rad (robovac_sim.robot_geometry)
       sonar_left: {x: 0.114907, y: 0.096418, yaw: 0.698132}
       sonar_center: {x: 0.15, y: 0.0, yaw: 0.0}
