@@ -1,7 +1,8 @@
-"""A/B of one LocalizationConfig setting on recorded runs: the double UKF with the
-defaults against the same with NAME=VALUE, both fed the bags in arrival order.
+"""A/B of LocalizationConfig settings on recorded runs: the double UKF with the
+defaults against the same with NAME=VALUE (several: all of them together), both fed
+the bags in arrival order.
 
-    .venv/bin/python benchmarks/localization_ab.py NAME=VALUE RUN_DIR [RUN_DIR ...]
+    .venv/bin/python benchmarks/localization_ab.py NAME=VALUE [NAME=VALUE ...] RUN_DIR [...]
 
 e.g. ``mag_field_correlation_m=0`` (the field as a plain random walk, before 5db80c7).
 RUN_DIR is a bench-motion run or a ``robovac-bringup --out`` folder (bag/ and
@@ -47,16 +48,18 @@ def parse_setting(text: str) -> tuple[str, object]:
 
 
 def main(argv) -> int:
-    if len(argv) < 2:
+    settings = [a for a in argv if '=' in a and not Path(a).exists()]
+    folders = [a for a in argv if a not in settings]
+    if not settings or not folders:
         print(__doc__, file=sys.stderr)
         return 2
-    name, value = parse_setting(argv[0])
+    changed = dict(parse_setting(a) for a in settings)
     configs = {'default': LocalizationConfig(),
-               f'{name}={value}': LocalizationConfig(**{name: value})}
+               ','.join(f'{k}={v}' for k, v in changed.items()): LocalizationConfig(**changed)}
     totals = {label: [] for label in configs}
     print(f'{"run":32} ' + ' | '.join(f'{label + ": ATE cm, |dth| mean, max":>44}'
                                       for label in configs))
-    for folder in map(Path, argv[1:]):
+    for folder in map(Path, folders):
         gt = to_odom(read_ground_truth(folder))
         samples, _ = samples_in_arrival_order(folder / 'bag', MeasurementSync().mag_wait_s)
         cols = []
