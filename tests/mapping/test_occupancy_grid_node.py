@@ -4,9 +4,6 @@ that had come in before it."""
 from __future__ import annotations
 
 import math
-import os
-import random
-import time
 
 import pytest
 
@@ -16,21 +13,6 @@ from rclpy.parameter import Parameter
 from robovac_mapping.occupancy_grid_node import OccupancyGridNode
 from robovac_sim.nodes.conversions import time_msg
 from sensor_msgs.msg import Range
-
-
-@pytest.fixture(scope='module')
-def context():
-    domain = random.Random(os.getpid() ^ time.time_ns()).randint(100, 200)
-    saved = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain)
-    yield ctx
-    rclpy.shutdown(context=ctx)
-    if saved is None:
-        os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)
-    else:
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
 
 
 def odometry(t: float, yaw: float) -> Odometry:

@@ -5,8 +5,6 @@ plan time on a 14 x 14 m map, and clear errors on bad parameters."""
 from __future__ import annotations
 
 import math
-import os
-import random
 import time
 from pathlib import Path
 
@@ -26,22 +24,6 @@ from robovac_sim.nodes.qos import LATCHED
 from std_msgs.msg import String
 
 RES = 0.05
-
-
-@pytest.fixture(scope='module')
-def context():
-    """One rclpy context per module on a random domain, discovery kept on this host."""
-    domain = random.Random(os.getpid() ^ time.time_ns()).randint(100, 200)
-    saved = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain)
-    yield ctx
-    rclpy.shutdown(context=ctx)
-    if saved is None:
-        os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)
-    else:
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
 
 
 class Harness:
