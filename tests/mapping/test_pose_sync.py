@@ -68,16 +68,31 @@ def test_a_reading_older_than_every_kept_pose_is_dropped_as_stale():
     assert sync.counts['stale'] == 1 and sync.waiting == 0
 
 
-def test_a_reading_whose_pose_never_comes_is_dropped_after_max_wait():
+def test_readings_too_far_ahead_of_the_newest_pose_are_dropped():
     sync = PoseSync(PoseSyncConfig(max_wait_s=0.45))
     sync.add_pose(0.0, (0.0, 0.0, 0.0))
-    sync.add_reading(0.1, 'first')
-    for k in range(2, 8):                   # readings go on, the UKF has stopped
+    for k in range(1, 8):                   # readings go on, the UKF has stopped
         sync.add_reading(0.1 * k, f'r{k}')
-    assert sync.counts["unmatched"] == 2    # 0.1 and 0.2 waited more than 0.45 s
-    assert sync.waiting == 5
+    assert sync.counts['unmatched'] == 3    # 0.5, 0.6 and 0.7: more than 0.45 s ahead
+    assert sync.waiting == 4
     ready = sync.add_pose(0.75, (0.75, 0.0, 0.0))
-    assert [r for r, _ in ready] == [f'r{k}' for k in range(3, 8)]
+    assert [r for r, _ in ready] == ['r1', 'r2', 'r3', 'r4']
+
+
+def test_a_reading_stamped_far_in_the_future_holds_up_nothing():
+    sync = PoseSync()
+    sync.add_pose(1.0, (0.0, 0.0, 0.0))
+    assert sync.add_reading(1e9, 'wrong clock') == []
+    assert sync.counts['unmatched'] == 1 and sync.waiting == 0
+    assert sync.add_reading(1.05, 'next') == []
+    (reading, _), = sync.add_pose(1.1, (0.1, 0.0, 0.0))
+    assert reading == 'next'
+
+
+def test_nothing_is_kept_before_the_first_pose():
+    sync = PoseSync()
+    assert sync.add_reading(0.0, 'early') == []
+    assert sync.waiting == 0 and sync.counts['unmatched'] == 1
 
 
 def test_a_pose_out_of_order_is_ignored():

@@ -11,11 +11,12 @@ stamp; this is that for one moving frame: poses are kept for ``history_s``, a re
 waits until a pose at or after its stamp has come, and then gets the pose
 interpolated at its stamp (position linearly, heading along the shorter arc).
 
-A reading older than every kept pose is dropped (``stale``), and so is one that has
-waited ``max_wait_s`` of stamps (the readings' newest stamp minus its own) without a
-pose catching up (``unmatched``): the UKF has stopped or fallen that far behind, and
-a reading at a pose that old would be misplaced. Poses whose stamp is not after the
-newest kept one are ignored (``pose_out_of_order``). Pure Python, no ROS.
+A reading older than every kept pose is dropped (``stale``), and so is one stamped more
+than ``max_wait_s`` after the newest pose (``unmatched``): the UKF has stopped or
+fallen that far behind, or the stamp is wrong; so the queue holds at most max_wait_s
+of readings, and one reading stamped far in the future cannot hold up the rest.
+Before the first pose nothing is kept. Poses whose stamp is not after the newest kept
+one are ignored (``pose_out_of_order``). Pure Python, no ROS.
 """
 from __future__ import annotations
 
@@ -30,7 +31,7 @@ from .errors import MappingError
 @dataclass(frozen=True)
 class PoseSyncConfig:
     history_s: float = 2.0          # poses kept (stamp span) for readings to look up
-    max_wait_s: float = 1.0         # a reading waits at most this (stamps) for its pose
+    max_wait_s: float = 1.0         # readings this far ahead of the newest pose wait for it
 
     def __post_init__(self):
         for name in ('history_s', 'max_wait_s'):
@@ -61,7 +62,6 @@ class PoseSync:
         self._stamps: deque = deque()
         self._poses: deque = deque()
         self._waiting: deque = deque()          # (stamp, reading), in arrival order
-        self._newest_reading = -math.inf
         self.counts = {'matched': 0, 'stale': 0, 'unmatched': 0, 'pose_out_of_order': 0}
 
     @property
@@ -81,7 +81,6 @@ class PoseSync:
 
     def add_reading(self, t: float, reading) -> list:
         self._waiting.append((float(t), reading))
-        self._newest_reading = max(self._newest_reading, float(t))
         return self._release()
 
     def _release(self) -> list:
@@ -95,8 +94,8 @@ class PoseSync:
                 else:
                     self.counts['matched'] += 1
                     ready.append((reading, pose))
-            elif self._newest_reading - t > self.config.max_wait_s:
-                self.counts['unmatched'] += 1
+            elif not t - newest_pose <= self.config.max_wait_s:
+                self.counts['unmatched'] += 1       # (also every reading before a pose)
             else:
                 keep.append((t, reading))
         self._waiting = keep
