@@ -104,8 +104,7 @@ class OccupancyGridNode(Node):
                 self.get_logger().info(f'started from the map {start}')
         except (MappingError, TypeError) as err:
             raise SystemExit(f'occupancy_grid: {err}') from None
-        self.pose = None
-        self.t = 0.0
+        self.t = 0.0                    # stamp of the latest pose: the maps' stamp
         self.vacuum = False
         self.bad_messages = 0
         self.map_pub = self.create_publisher(OccupancyGrid, '/map', MAP_QOS)
@@ -132,7 +131,7 @@ class OccupancyGridNode(Node):
         if not all(math.isfinite(v) for v in pose):
             self.bad_messages += 1
             return
-        self.pose, self.t = pose, stamp_s(msg.header.stamp)
+        self.t = stamp_s(msg.header.stamp)
         self.mapper.on_pose(pose, self.vacuum)
         self._fuse(self.sync.add_pose(self.t, pose))
 

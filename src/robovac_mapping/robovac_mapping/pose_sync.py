@@ -80,26 +80,32 @@ class PoseSync:
         return self._release()
 
     def add_reading(self, t: float, reading) -> list:
-        self._waiting.append((float(t), reading))
-        return self._release()
+        ready = []
+        if self._place(float(t), reading, ready):   # the poses have not changed: only
+            self._waiting.append((float(t), reading))  # this reading can be ready
+        return ready
 
     def _release(self) -> list:
-        ready, keep = [], deque()
-        newest_pose = self._stamps[-1] if self._stamps else -math.inf
-        for t, reading in self._waiting:
-            if t <= newest_pose:
-                pose = self._pose_at(t)
-                if pose is None:
-                    self.counts['stale'] += 1
-                else:
-                    self.counts['matched'] += 1
-                    ready.append((reading, pose))
-            elif not t - newest_pose <= self.config.max_wait_s:
-                self.counts['unmatched'] += 1       # (also every reading before a pose)
-            else:
-                keep.append((t, reading))
-        self._waiting = keep
+        ready = []
+        self._waiting = deque((t, r) for t, r in self._waiting if self._place(t, r, ready))
         return ready
+
+    def _place(self, t: float, reading, ready: list) -> bool:
+        """Pair the reading with the pose of its stamp into ``ready``, or drop it
+        (counted); True if it has to wait for a newer pose."""
+        newest_pose = self._stamps[-1] if self._stamps else -math.inf
+        if t <= newest_pose:
+            pose = self._pose_at(t)
+            if pose is None:
+                self.counts['stale'] += 1
+            else:
+                self.counts['matched'] += 1
+                ready.append((reading, pose))
+            return False
+        if not t - newest_pose <= self.config.max_wait_s:
+            self.counts['unmatched'] += 1           # (also every reading before a pose)
+            return False
+        return True
 
     def _pose_at(self, t: float):
         """The kept poses interpolated at t (<= the newest stamp); None before them all."""
