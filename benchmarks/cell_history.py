@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from lockstep_runs import read_ground_truth
+from lockstep_runs import from_odom, read_ground_truth
 from mapping import read_events, replay
 from robovac_mapping.inverse_sonar_model import SonarModelConfig
 from robovac_sim.evaluation import to_frame
@@ -36,7 +36,6 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     gt = read_ground_truth(args.run)
     origin = tuple(gt[0, 1:4])
-    c, s = math.cos(origin[2]), math.sin(origin[2])
     cx, cy = (float(v) for v in to_frame(args.x, args.y, origin))
     last = {'log_odds': 0.0}         # the cell's value after the previous reading
 
@@ -50,8 +49,7 @@ def main(argv=None) -> int:
         before, last['log_odds'] = last['log_odds'], after
         if abs(after - before) <= MOVED:
             return
-        ex = origin[0] + c * pose[0] - s * pose[1]
-        ey = origin[1] + s * pose[0] + c * pose[1]
+        ex, ey = from_odom(pose[0], pose[1], origin)
         i = min(int(np.searchsorted(gt[:, 0], t)), len(gt) - 1)
         tx, ty, tyaw = gt[i, 1:4]
         heading_error = math.remainder(pose[2] + origin[2] - tyaw, math.tau)

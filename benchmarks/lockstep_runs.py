@@ -271,6 +271,13 @@ def to_odom(gt: np.ndarray) -> np.ndarray:
     return np.column_stack([gt[:, 0], x, y, np.unwrap(gt[:, 3]) - origin[2]])
 
 
+def from_odom(x: float, y: float, origin) -> tuple[float, float]:
+    """A point of the odom frame in the world frame: ``to_odom``'s inverse for the odom
+    frame whose origin sits at world pose ``origin`` (x, y, yaw)."""
+    c, s = math.cos(origin[2]), math.sin(origin[2])
+    return origin[0] + c * x - s * y, origin[1] + s * x + c * y
+
+
 # ----------------------------------------------------------------------- CLI and output
 
 

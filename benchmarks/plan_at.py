@@ -19,12 +19,11 @@ question of one map. Reads ground truth for the frame only: a tool for the bench
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
-from lockstep_runs import bag_messages, read_ground_truth
+from lockstep_runs import bag_messages, from_odom, read_ground_truth
 from robovac_planning.astar import Unreachable
 from robovac_planning.config_space import CSpaceConfig, GridGeometry
 from robovac_planning.planner import GoalPlanner, PlannerConfig
@@ -78,10 +77,9 @@ def main(argv) -> int:
     goal_world = (float(argv[2]), float(argv[3]))
     config = config_with(argv[4:])
     origin = tuple(read_ground_truth(folder)[0, 1:4])
-    c, s = math.cos(origin[2]), math.sin(origin[2])
 
     def world(x, y):
-        return origin[0] + c * x - s * y, origin[1] + s * x + c * y
+        return from_odom(x, y, origin)
 
     grid, odom = inputs_at(folder / 'bag', t)
     info = grid.info
