@@ -732,12 +732,13 @@ def test_probe_crosses_the_closed_gap_straight_when_the_goal_lies_beyond():
     assert 1.30 + r <= across[0, 1] <= 1.75 - r              # where the robot would fit
     # the crossing is the probe's dear stretch: 3 m of floor plus at least the wall's two
     # occupied cells at probe_cost (their inflation less, falling to the floor's cost)
-    assert 3.0 + 2 * 30 * RES < p.last_result.cost < 3.0 + 10 * 30 * RES
+    probe_cost = PlannerConfig().probe_cost
+    assert 3.0 + 2 * probe_cost * RES < p.last_result.cost < 3.0 + 10 * probe_cost * RES
     # the relaxed grid: the wall passable at probe_cost, the strict grid closed
     grid = p.probe_grid([(0.5, 1.5), (3.5, 1.5)])
     cs = p.planning_grid([(0.5, 1.5), (3.5, 1.5)])
     wall = cs.geometry.world_to_cell(2.0, 2.5)
-    assert not np.isfinite(cs.cost[wall]) and grid[wall] == 30.0
+    assert not np.isfinite(cs.cost[wall]) and grid[wall] == probe_cost
     assert p.diagnostics()['probes'] == 1 and p.diagnostics()['probing'] == 1
 
 
@@ -753,6 +754,26 @@ def test_probe_prefers_a_partly_reopened_gap_to_solid_wall():
     # ... while a solid wall is crossed on the straight line
     _, u = ready(walled(), pose=(0.5, 0.9, 0.0), goal=(3.5, 0.9))
     assert crossing(u.path, 1.95, 2.05)[:, 1] == pytest.approx(0.925)
+
+
+def test_a_passage_the_arcs_narrowed_is_probed_before_a_detour_through_unknown_cells():
+    # bench-motion's passage world: the jambs' arcs leave 0.30 m of a real 0.43 m gap
+    # (6 cells; radius + margin needs 0.37), and the wall ends 2.2 m up in unknown cells,
+    # a strict way round. The crossing asks the jambs to stand 3.5 cm farther apart than
+    # mapped: with probe_cost falling as depth^2 it costs little more than floor, so the
+    # robot looks at the passage (the strict detour costs 1.33x); falling linearly (the
+    # rule before) it cost enough that the detour won (1.18x < probe_detour_factor).
+    occ = room()
+    occ[:44, 39:41] = OCCUPIED
+    occ[20:26, 39:41] = 0                   # y 1.00 .. 1.30
+    occ[44:58, 30:50] = -1                  # the wall's end and the floor round it: unknown
+    p, u = ready(occ, pose=(0.5, 1.15, 0.0), goal=(3.5, 1.15))
+    assert u.status.endswith('probe=1') and p.last_result.detour_cost > 0
+    across = crossing(u.path, 1.95, 2.05)
+    assert (across[:, 1] > 1.0).all() and (across[:, 1] < 1.3).all()
+    linear = PlannerConfig(probe_cost=30.0, probe_depth_power=1.0)
+    p, u = ready(occ, pose=(0.5, 1.15, 0.0), goal=(3.5, 1.15), config=linear)
+    assert not p.probing and crossing(u.path, 1.95, 2.05)[:, 1].min() > 2.2
 
 
 def test_a_map_that_opens_the_gap_is_taken_at_once_as_a_strict_plan():

@@ -60,6 +60,8 @@ DESCRIPTIONS = {
     'max_probes': 'probe plans per goal after a strict no_path, then UNREACHABLE (0: off); '
                   'replans ending in a probe plan do not count against max_replans',
     'probe_cost': 'cost per cell length of believed-occupied cells in a probe plan',
+    'probe_depth_power': 'in their inflation probe_cost * depth^this (depth: 1 at the cell, '
+                         '0 at radius + margin)',
     'probe_detour_factor': 'probe, too, where the strict plan costs this many times the '
                            'probe plan (a detour through unknown cells; .inf: only after a '
                            'strict no_path)',

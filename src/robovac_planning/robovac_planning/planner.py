@@ -70,8 +70,8 @@ ahead some seconds.
 
 1. The planner plans a *probe* path on a relaxed cost grid in which the map's occupied
    cells and their inflation are passable instead of inf, at ``probe_cost`` per cell
-   length on an occupied cell, falling linearly with the clearance to the dearest floor
-   cost at the inflation boundary (collision marks, their inflation and probe marks
+   length on an occupied cell, falling with the clearance (as its square,
+   ``probe_depth_power``) to the dearest floor cost at the inflation boundary (collision marks, their inflation and probe marks
    stay impassable). So A* crosses the fewest believed-occupied cells, perpendicular to
    a wall, where the crossing lies on the shortest way, and prefers a gap the mapper
    has begun to reopen (only the jambs' inflation still closing it) to solid wall. The
@@ -177,9 +177,13 @@ class PlannerConfig:
     max_probes: int = 6                 # probe plans per goal after a strict no_path (0: off)
     probe_detour_factor: float = 1.3    # probe, too, where the strict plan costs this many
                                         # times the probe plan (inf: after no_path only)
-    probe_cost: float = 30.0            # per cell length on a believed-occupied cell in a
+    probe_cost: float = 60.0            # per cell length on a believed-occupied cell in a
                                         # probe plan (its inflation: less, see _probe_grid):
-                                        # crossing a 10 cm wall weighs ~9 m of floor
+                                        # crossing a 10 cm wall weighs ~12 m of floor
+    probe_depth_power: float = 2.0      # ... and in the inflation, probe_cost * depth^this,
+                                        # depth = 1 - clearance / (radius + margin): the
+                                        # -log of a Gaussian error of the map's walls (1:
+                                        # linear, the rule before, with probe_cost 30)
     goal_confirm_m: float = 1.0         # a blocked goal farther than this is probed too
     probe_mark_radius_m: float = 0.15   # looked-at wall: its occupied cells this near a
                                         # probe mark are confirmed (no later probe crosses)
@@ -208,6 +212,7 @@ class PlannerConfig:
             raise PlanningConfigError('cspace must be a CSpaceConfig, got '
                                       f'{type(self.cspace).__name__}')
         _check('probe_cost', self.probe_cost, 'finite and > 0', lambda v: v > 0)
+        _check('probe_depth_power', self.probe_depth_power, 'finite and >= 1', lambda v: v >= 1)
         dearest = _dearest_floor(self.cspace)
         if self.probe_cost <= dearest:
             raise PlanningConfigError(
@@ -877,7 +882,7 @@ class GoalPlanner:
         """The relaxed cost grid of a probe plan on the planning grid of ``points``, and
         its 4-connected labels: the strict cost grid in which the cells that only the
         map's occupied cells and their inflation close are passable, at probe_cost per
-        cell length on an occupied cell falling linearly with the clearance (the best of
+        cell length on an occupied cell falling with the clearance (the best of
         the cell's quarter points, as inflate decides passability) to the dearest
         passable floor at the inflation boundary.
         Not relaxed: the zones of collision marks and of probe marks (the cells within
@@ -908,13 +913,19 @@ class GoalPlanner:
                 hard[sl][disc & occupied[sl]] = OCCUPIED   # confirmed while still occupied
         if hard.any():
             zone &= inflate(hard, geo, c).passable
-        # probe_cost on the believed-occupied cells, falling linearly with the clearance
-        # to the dearest floor at the inflation boundary: a wall costs the same along
-        # its length (crossed perpendicular), a gap the mapper has partly reopened (its
-        # middle no longer occupied, only the jambs' inflation closing it) is cheaper
+        # probe_cost on the believed-occupied cells, falling with the clearance to the
+        # dearest floor at the inflation boundary: a wall costs the same along its length
+        # (crossed perpendicular), a gap the mapper has partly reopened (its middle no
+        # longer occupied, only the jambs' inflation closing it) is cheaper. Falling as
+        # depth^probe_depth_power: a crossing at depth d asks the map's walls to stand
+        # d (radius + margin) nearer than it puts them, and for an error of the wall's
+        # place that is about Gaussian, -log P grows as d^2. A passage whose arcs the
+        # sonar cone grew by 3 cm a side (d ~ 0.2) then costs little more than floor,
+        # a 3 cm slot in a wall (d ~ 0.8) most of probe_cost (linear: 0.2 and 0.8 of it,
+        # so a wall near the straight line won over a passage 4 m round, bench-motion)
         edge = _dearest_floor(c)
         depth = np.clip(1.0 - cspace.best_clearance_m[zone] / c.inflation_radius_m, 0.0, 1.0)
-        cost[zone] = edge + (cfg.probe_cost - edge) * depth
+        cost[zone] = edge + (cfg.probe_cost - edge) * depth ** cfg.probe_depth_power
         labels, _ = ndimage.label(np.isfinite(cost))
         self._probe_cache_key, self._probe_cache = key, (cost, labels)
         return self._probe_cache
