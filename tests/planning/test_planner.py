@@ -761,7 +761,7 @@ def test_a_passage_the_arcs_narrowed_is_probed_before_a_detour_through_unknown_c
     # (6 cells; radius + margin needs 0.37), and the wall ends 2.2 m up in unknown cells,
     # a strict way round. The crossing asks the jambs to stand 3.5 cm farther apart than
     # mapped: with probe_cost falling as depth^2 it costs little more than floor, so the
-    # robot looks at the passage (the strict detour costs 1.33x); falling linearly (the
+    # robot looks at the passage (the strict detour costs 1.36x); falling linearly (the
     # rule before) it cost enough that the detour won (1.18x < probe_detour_factor).
     occ = room()
     occ[:44, 39:41] = OCCUPIED

@@ -177,13 +177,14 @@ class PlannerConfig:
     max_probes: int = 6                 # probe plans per goal after a strict no_path (0: off)
     probe_detour_factor: float = 1.3    # probe, too, where the strict plan costs this many
                                         # times the probe plan (inf: after no_path only)
-    probe_cost: float = 60.0            # per cell length on a believed-occupied cell in a
+    probe_cost: float = 40.0            # per cell length on a believed-occupied cell in a
                                         # probe plan (its inflation: less, see _probe_grid):
-                                        # crossing a 10 cm wall weighs ~12 m of floor
+                                        # crossing a 10 cm wall weighs ~8 m of floor
     probe_depth_power: float = 2.0      # ... and in the inflation, probe_cost * depth^this,
                                         # depth = 1 - clearance / (radius + margin): the
                                         # -log of a Gaussian error of the map's walls (1:
-                                        # linear, the rule before, with probe_cost 30)
+                                        # linear, the rule before, which with probe_cost 30
+                                        # priced a wall the same)
     goal_confirm_m: float = 1.0         # a blocked goal farther than this is probed too
     probe_mark_radius_m: float = 0.15   # looked-at wall: its occupied cells this near a
                                         # probe mark are confirmed (no later probe crosses)

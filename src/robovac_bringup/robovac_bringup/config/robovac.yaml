@@ -144,7 +144,7 @@ astar_planner:
     max_collisions: 5             # per goal, then UNREACHABLE reason=collisions
     max_goal_time_s: 120.0        # sim s per goal, then UNREACHABLE reason=timeout (0: no limit)
     max_probes: 6                 # probe plans per goal after a strict no_path (0: off)
-    probe_cost: 60.0              # per cell length of believed-occupied cells in a probe plan
+    probe_cost: 40.0              # per cell length of believed-occupied cells in a probe plan
     probe_depth_power: 2.0        # ... and probe_cost * depth^2 in their inflation
     probe_detour_factor: 1.3      # probe, too, where the strict plan costs 1.3x the probe plan
     goal_confirm_m: 1.0           # a blocked goal farther than this is probed, not given up
