@@ -594,7 +594,8 @@ def test_the_turn_is_kept_when_the_forward_motion_is_held():
     pose = (wall_x - RADIUS - 0.01, 0.0, 0.0)         # facing the wall, 1 cm off it
     loop = Loop(plant=Plant(pose=pose))
     loop.ctrl.set_map(wall_map(wall_x))
-    loop.ctrl.set_path([(pose[0], 1.0)])               # to the left, along the wall
+    # ahead-left, 35 degrees off (within rotate_in_place_rad the PID asks to move)
+    loop.ctrl.set_path([(pose[0] + 0.3, 0.21)])
     loop.tick()
     loop.tick()
     v, w = loop.out.cmd

@@ -20,6 +20,7 @@ from robovac_planning.pid import (
     PidGains,
     PositionControlConfig,
     PositionController,
+    alignment,
     polar_error,
     taper,
     wrap_angle,
@@ -134,6 +135,38 @@ def test_goal_behind_turns_on_the_spot_first():
     # wheels' budget shared: |v| + |omega| l / 2 <= K_c at every step
     assert np.all(log[:, 4] + np.abs(log[:, 5]) * CFG.wheel_base_m / 2 <= CFG.speed_limit_m_s
                   + 1e-12)
+
+
+def test_alignment_turns_on_the_spot_beyond_45_degrees_and_is_continuous():
+    e_max = CFG.rotate_in_place_rad
+    assert alignment(0.0, e_max) == 1.0
+    assert alignment(e_max, e_max) == pytest.approx(0.0, abs=1e-12)
+    assert alignment(e_max + 0.01, e_max) == 0.0 and alignment(math.pi, e_max) == 0.0
+    e = np.linspace(0.0, math.pi, 200)
+    f = np.array([alignment(x, e_max) for x in e])
+    assert np.all(np.diff(f) <= 1e-12) and np.max(np.abs(np.diff(f))) < 0.05
+    # pi / 2 is the rule before: max(0, cos e)
+    assert [alignment(x, math.pi / 2) for x in e] == pytest.approx(np.maximum(0.0, np.cos(e)))
+    with pytest.raises(PlanningConfigError, match='rotate_in_place_rad'):
+        PositionControlConfig(rotate_in_place_rad=2.0)
+
+
+def test_a_target_far_off_the_heading_is_faced_before_the_robot_drives():
+    """A target 100 degrees to the left, a wall 2 cm ahead of the rim: the cos rule
+    drove forward while turning (0.065 m/s at 70 degrees off, bench-motion), toward the
+    wall; turning on the spot first keeps the body where it was until it faces the
+    target, so it drifts at most a few mm forward while lining up."""
+    target = (math.cos(math.radians(100)), math.sin(math.radians(100)))
+    for e_max, most in ((CFG.rotate_in_place_rad, 0.005), (math.pi / 2, None)):
+        pc = PositionController(PositionControlConfig(rotate_in_place_rad=e_max))
+        pc.set_path([target])
+        log = simulate(pc, seconds=3.0)
+        lined_up = np.argmax(np.abs(log[:, 3] - math.radians(100)) < math.radians(10))
+        ahead = log[:lined_up + 1, 1].max()         # forward of the start, toward the wall
+        if most is not None:
+            assert ahead <= most and np.all(log[log[:, 3] < math.radians(55), 4] == 0.0)
+        else:
+            assert ahead > 0.01                      # the rule before crept 1 cm+ forward
 
 
 def heading_overshoot_after_being_held(window):

@@ -13,9 +13,15 @@ so a robot held in place (stuck in a hole, blocked wheel) accumulates at most
 |e| * window, whatever the time it was held.
 
 Additions the seed leaves implicit, each for a reason:
-* the forward speed is scaled by max(0, cos e_theta): e_r cannot tell a target ahead
-  from one behind, and driving forward toward a target at 90 degrees only circles it;
-  the robot turns on the spot first and speeds up as it lines up;
+* the forward speed is scaled by (cos e_theta - cos e_max) / (1 - cos e_max), and is
+  zero beyond e_max = ``rotate_in_place_rad`` (45 degrees, as Nav2's rotate-to-heading
+  threshold): e_r cannot tell a target ahead from one behind, driving forward toward a
+  target at 90 degrees only circles it, and a robot driving while far off the bearing
+  of its path leaves the corridor the planner checked. The robot turns on the spot
+  first and speeds up as it lines up. (max(0, cos e_theta), e_max = 90 degrees, was the
+  rule before: bench-motion's passage world, seed 1, had the robot 1.8 cm from a wall
+  the map had cleared, turning away from it at 2 rad/s with the forward speed rising
+  to 0.065 m/s while still 70 degrees off; the rim met the wall);
 * the speed and turn rate share the wheels' budget: |v| + |omega| l / 2 <= K_c, the
   turn keeps priority (it is what keeps the robot on its path);
 * along a path, e_r for the speed is the remaining path length (distance to the
@@ -143,6 +149,13 @@ class Pid:
         return g.kp * e + g.ki * self._integral + g.kd * derivative
 
 
+def alignment(e_theta: float, rotate_in_place_rad: float) -> float:
+    """The forward speed's factor at heading error e_theta: 0 beyond rotate_in_place_rad
+    (turn on the spot), rising as cos to 1 lined up, (cos e - cos e_max) / (1 - cos e_max)."""
+    c_max = math.cos(rotate_in_place_rad)
+    return max(0.0, (math.cos(e_theta) - c_max) / (1.0 - c_max))
+
+
 @dataclass(frozen=True)
 class PositionControlConfig:
     """Gains and limits of the position controller; tuned on a unicycle with the
@@ -159,8 +172,14 @@ class PositionControlConfig:
     wheel_base_m: float = 0.235         # l: the wheels share |v| + |omega| l / 2 <= K_c
     goal_tolerance_m: float = 0.03
     waypoint_tolerance_m: float = 0.10
+    rotate_in_place_rad: float = 0.785  # |e_theta| beyond this: turn on the spot (v = 0);
+                                        # below, v scales from 0 there to 1 lined up
+                                        # (pi / 2: max(0, cos e_theta), the rule before)
 
     def __post_init__(self):
+        r = self.rotate_in_place_rad
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not 0.0 < r <= math.pi / 2:
+            raise PlanningConfigError(f'rotate_in_place_rad must be in (0, pi/2], got {r!r}')
         for name in ('distance', 'heading'):
             if not isinstance(getattr(self, name), PidGains):
                 raise PlanningConfigError(f'{name} must be PidGains')
@@ -264,6 +283,6 @@ class PositionController:
         u_v = self.distance_pid.update(along, dt)
         u_w = self.heading_pid.update(e_th, dt)
         omega = max(-c.max_turn_rate_rad_s, min(c.max_turn_rate_rad_s, u_w))
-        v = taper(u_v, c.speed_limit_m_s, c.taper_m_s) * max(0.0, math.cos(e_th))
+        v = taper(u_v, c.speed_limit_m_s, c.taper_m_s) * alignment(e_th, c.rotate_in_place_rad)
         v = min(v, max(0.0, c.speed_limit_m_s - abs(omega) * c.wheel_base_m / 2.0))
         return ControlCommand(v, omega, False, self._index, along, e_th)

@@ -201,6 +201,7 @@ pid_controller:
       wheel_base_m: 0.235         # = motor.wheel_base_m
       goal_tolerance_m: 0.03
       waypoint_tolerance_m: 0.1
+      rotate_in_place_rad: 0.785  # heading error beyond this: turn on the spot (1.5708: cos rule)
     predict:                      # safety.predict_footprint_collision on the /map
       enabled: true
       horizon_s: 1.0              # the seed: 1 s ahead at 20 Hz
