@@ -71,15 +71,16 @@ ahead some seconds.
 1. The planner plans a *probe* path on a relaxed cost grid in which the map's occupied
    cells and their inflation are passable instead of inf, at ``probe_cost`` per cell
    length on an occupied cell, falling with the clearance (as its square,
-   ``probe_depth_power``) to the dearest floor cost at the inflation boundary (collision marks, their inflation and probe marks
-   stay impassable). So A* crosses the fewest believed-occupied cells, perpendicular to
-   a wall, where the crossing lies on the shortest way, and prefers a gap the mapper
-   has begun to reopen (only the jambs' inflation still closing it) to solid wall. The
-   smoothing keeps the crossing as A* found it (the floor stretches before and after
-   are shortened separately, so no shortcut turns the crossing oblique). It is
-   published as a normal /plan, status ``PLANNED ... probe=1``; the controller's
-   predictive check stops the robot in front of the believed-occupied cells, where its
-   sonars look through a real gap from close range.
+   ``probe_depth_power``) to the dearest floor cost at the inflation boundary (collision
+   marks, their inflation and probe marks stay impassable). So A* crosses the fewest
+   believed-occupied cells, perpendicular to a wall, where the crossing lies on the
+   shortest way, and prefers a gap the mapper has begun to reopen (only the jambs'
+   inflation still closing it) to solid wall. The smoothing keeps the crossing as A*
+   found it (the floor stretches before and after are shortened separately, so no
+   shortcut turns the crossing oblique). It is published as a normal /plan, status
+   ``PLANNED ... probe=1``; the controller's predictive check stops the robot in front
+   of the believed-occupied cells, where its sonars look through a real gap from close
+   range.
 2. While probing, every new map is tried with the strict plan first; when it succeeds
    that plan is published at once (``PLANNED ... probe=0``). A new map blocks a probe
    path only where it closes cells away from the planned crossing ('path_blocked').
@@ -97,9 +98,10 @@ ahead some seconds.
 4. At most ``max_probes`` probe plans per goal, then ``UNREACHABLE reason=no_path`` and
    an empty path. Replans that end in a probe plan count against max_probes, not
    max_replans: probing is bounded on its own, and a goal that needed many replans
-   while the map grew still gets its probes. Probe marks belong to their goal. Once a goal has probed, its
-   PLANNED lines end with ``probe=0|1``; goals that never probe print the contract's
-   line unchanged (the goal sequencer matches only the first word and goal=).
+   while the map grew still gets its probes. Probe marks belong to their goal. Once a
+   goal has probed, its PLANNED lines end with ``probe=0|1``; goals that never probe
+   print the contract's line unchanged (the goal sequencer matches only the first word
+   and goal=).
 
 Collision marks outlive their goal: they are dropped ``mark_lifetime_s`` after they
 were made, but never while the goal they were made for is still active (0: kept for
@@ -922,8 +924,9 @@ class GoalPlanner:
         # d (radius + margin) nearer than it puts them, and for an error of the wall's
         # place that is about Gaussian, -log P grows as d^2. A passage whose arcs the
         # sonar cone grew by 3 cm a side (d ~ 0.2) then costs little more than floor,
-        # a 3 cm slot in a wall (d ~ 0.8) most of probe_cost (linear: 0.2 and 0.8 of it,
-        # so a wall near the straight line won over a passage 4 m round, bench-motion)
+        # a 3 cm slot in a wall (d ~ 0.8) most of probe_cost (linear: 0.2 and 0.8 of it;
+        # in a bench-motion run the passage's probe then cost enough that an 8.5 m strict
+        # detour through the unknown outside the room stayed under probe_detour_factor)
         edge = _dearest_floor(c)
         depth = np.clip(1.0 - cspace.best_clearance_m[zone] / c.inflation_radius_m, 0.0, 1.0)
         cost[zone] = edge + (cfg.probe_cost - edge) * depth ** cfg.probe_depth_power
