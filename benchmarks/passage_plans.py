@@ -26,12 +26,8 @@ from pathlib import Path
 
 import numpy as np
 from lockstep_runs import bag_messages, from_odom, read_ground_truth
-from plan_at import config_with
+from plan_at import config_with, planner_at
 from robovac_planning.astar import Unreachable
-from robovac_planning.config_space import GridGeometry
-from robovac_planning.planner import GoalPlanner
-from robovac_sim.evaluation import to_frame
-from robovac_sim.nodes.conversions import yaw_of
 
 WALL_X = 3.0                    # motion_passages: the inner wall, x 2.95 .. 3.05
 PASSAGE_Y = (1.20, 1.63)        # ... and its only opening
@@ -78,16 +74,8 @@ def moments(folder: Path):
 
 
 def plan_kind(config, grid, odom, goal_world, origin, t) -> str:
-    info = grid.info
-    occupancy = np.array(grid.data, dtype=np.int16).reshape(info.height, info.width)
-    geometry = GridGeometry(info.resolution, info.origin.position.x, info.origin.position.y)
-    pose = odom.pose.pose
-    planner = GoalPlanner(config)
-    planner.update_map(occupancy, geometry, t)
-    planner.update_pose(pose.position.x, pose.position.y, yaw_of(pose.orientation), t)
-    planner.set_goal(*(float(v) for v in to_frame(*goal_world, origin)), t)
     try:
-        res = planner.plan(now=t, allow_probe=True)
+        res = planner_at(config, grid, odom, goal_world, origin, t).plan(now=t, allow_probe=True)
     except Unreachable:
         return 'none'
     points = np.array([from_odom(x, y, origin) for x, y in res.poses[:, :2]])

@@ -69,6 +69,21 @@ def inputs_at(bag: Path, t: float):
     return found['/map'], found['/odometry/filtered']
 
 
+def planner_at(config: PlannerConfig, grid, odom, goal_world, origin, t: float) -> GoalPlanner:
+    """A fresh GoalPlanner holding the /map ``grid``, the /odometry/filtered ``odom``'s
+    pose and the goal (world frame, moved into odom by ``origin``) at sim time t."""
+    info = grid.info
+    occupancy = np.array(grid.data, dtype=np.int16).reshape(info.height, info.width)
+    geometry = GridGeometry(info.resolution, info.origin.position.x, info.origin.position.y)
+    pose = odom.pose.pose
+    planner = GoalPlanner(config)
+    planner.update_map(occupancy, geometry, t)
+    planner.update_pose(pose.position.x, pose.position.y, yaw_of(pose.orientation), t)
+    gx, gy = (float(v) for v in to_frame(*goal_world, origin))
+    planner.set_goal(gx, gy, t)
+    return planner
+
+
 def main(argv) -> int:
     if len(argv) < 4:
         print(__doc__, file=sys.stderr)
@@ -82,15 +97,8 @@ def main(argv) -> int:
         return from_odom(x, y, origin)
 
     grid, odom = inputs_at(folder / 'bag', t)
-    info = grid.info
-    occupancy = np.array(grid.data, dtype=np.int16).reshape(info.height, info.width)
-    geometry = GridGeometry(info.resolution, info.origin.position.x, info.origin.position.y)
+    planner = planner_at(config, grid, odom, goal_world, origin, t)
     pose = odom.pose.pose
-    planner = GoalPlanner(config)
-    planner.update_map(occupancy, geometry, t)
-    planner.update_pose(pose.position.x, pose.position.y, yaw_of(pose.orientation), t)
-    gx, gy = (float(v) for v in to_frame(*goal_world, origin))
-    planner.set_goal(gx, gy, t)
     start = world(pose.position.x, pose.position.y)
     print(f'map of {stamp_s(grid.header.stamp):.2f} s, estimate at ({start[0]:.2f}, '
           f'{start[1]:.2f}) (world), goal ({goal_world[0]:.2f}, {goal_world[1]:.2f})')
