@@ -994,6 +994,9 @@ def test_probe_parameters_are_checked():
         PlannerConfig(probe_cost=4.0)       # unknown 3 + soft 2 would be dearer
     with pytest.raises(PlanningConfigError, match='probe_mark_radius_m'):
         PlannerConfig(probe_mark_radius_m=math.inf)
+    for bad in (0.5, math.nan, math.inf):      # below 1 a shallow crossing would cost more
+        with pytest.raises(PlanningConfigError, match='probe_depth_power'):
+            PlannerConfig(probe_depth_power=bad)
     PlannerConfig(probe_cost=4.0, cspace=CSpaceConfig(unknown_cost=math.inf))
 
 
