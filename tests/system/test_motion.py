@@ -91,6 +91,22 @@ def _speed(t, x, y, window_s=0.5):
     return t[k:], d
 
 
+def _moving_now(gt_path, window_s: float = 0.5, min_speed: float = 0.1) -> bool:
+    """The ground truth's last window_s shows the robot moving faster than min_speed."""
+    try:
+        rows = open(gt_path).read().strip().splitlines()[1:]
+        data = np.array([[float(v) for v in r.split(',')[:3]] for r in rows[-40:]])
+    except (FileNotFoundError, ValueError):
+        return False
+    if len(data) < 2:
+        return False
+    recent = data[data[:, 0] >= data[-1, 0] - window_s]
+    if len(recent) < 2 or recent[-1, 0] <= recent[0, 0]:
+        return False
+    dist = np.hypot(*(recent[-1, 1:3] - recent[0, 1:3]))
+    return dist / (recent[-1, 0] - recent[0, 0]) > min_speed
+
+
 def _drive_until_still(run: BringupRun, pilot: RoguePilot, max_sim_s: float):
     """Let the rogue command play until the robot has stood still for 3 s of sim time
     after having moved, or until max_sim_s."""
@@ -161,7 +177,10 @@ def test_a_silenced_sonar_stops_the_robot_within_the_timeout(tmp_path):
     pilot = RoguePilot(run.env, 0.2)
     try:
         gt = run.out / 'ground_truth.csv'
-        wait_for(lambda: last_sim_time(gt) > 8.0, 120, 'the robot to be under way', run.proc)
+        # under way: past 8 s and moving now (the pilot runs outside the lockstep, and a
+        # loaded machine can starve it past cmd_vel_timeout_s, which also stops the robot)
+        wait_for(lambda: last_sim_time(gt) > 8.0 and _moving_now(gt), 120,
+                 'the robot to be under way', run.proc)
         sonar = run.child_pids()['sonar_driver']
         os.kill(sonar, signal.SIGSTOP)          # hung, not dead: nobody restarts it
         try:
@@ -178,7 +197,7 @@ def test_a_silenced_sonar_stops_the_robot_within_the_timeout(tmp_path):
         run.stop()
     t, x, y = _truth(run.out)
     ts, v = _speed(t, x, y, window_s=0.25)
-    assert v[(ts > silent_from - 2.0) & (ts < silent_from)].mean() > 0.1, 'was not moving'
+    assert v[(ts > silent_from - 0.5) & (ts < silent_from)].mean() > 0.1, 'was not moving'
     # Within the timeout (plus one control cycle and the motors' lag to brake) of the
     # last sonar message, the robot stands.
     after = ts > silent_from + timeout_s + 0.5
