@@ -94,17 +94,14 @@ def _speed(t, x, y, window_s=0.5):
 def _moving_now(gt_path, window_s: float = 0.5, min_speed: float = 0.1) -> bool:
     """The ground truth's last window_s shows the robot moving faster than min_speed."""
     try:
-        rows = open(gt_path).read().strip().splitlines()[1:]
-        data = np.array([[float(v) for v in r.split(',')[:3]] for r in rows[-40:]])
+        rows = open(gt_path).read().strip().splitlines()[1:][-40:]
+        data = np.array([[float(v) for v in r.split(',')[:3]] for r in rows])
     except (FileNotFoundError, ValueError):
         return False
-    if len(data) < 2:
+    if len(data) < 2 or data[-1, 0] - data[0, 0] < window_s:
         return False
-    recent = data[data[:, 0] >= data[-1, 0] - window_s]
-    if len(recent) < 2 or recent[-1, 0] <= recent[0, 0]:
-        return False
-    dist = np.hypot(*(recent[-1, 1:3] - recent[0, 1:3]))
-    return dist / (recent[-1, 0] - recent[0, 0]) > min_speed
+    _, v = _speed(data[:, 0], data[:, 1], data[:, 2], window_s)
+    return len(v) > 0 and v[-1] > min_speed
 
 
 def _drive_until_still(run: BringupRun, pilot: RoguePilot, max_sim_s: float):
