@@ -258,8 +258,22 @@ def test_blocked_by_a_sonar_obstacle_after_the_timeout_and_recovers():
     out = loop.run(0.3)
     assert out.status == 'BLOCKED goal=2.000,0.000'
     assert loop.ctrl.diagnostics()['safety_reasons'].count('obstacle:') >= 1
-    loop.sonar = {k: math.inf for k in loop.sonar}
+    loop.sonar = {k: 3.0 for k in loop.sonar}      # taken away: the sonars see past it
     out = loop.run(0.5)
+    assert out.status == 'FOLLOWING goal=2.000,0.000' and out.cmd[0] > 0.0
+
+
+def test_an_obstacle_gone_without_an_echo_holds_only_as_long_as_the_memory():
+    """No echo at all proves nothing free (a grazing face returns none), so the safety
+    layer's memory of the near echo holds the robot until it expires, then it goes on."""
+    loop = Loop(MotionController(NO_LOOK), sonar=0.03)
+    loop.ctrl.set_path([(0.0, 0.0), (2.0, 0.0)])
+    loop.run(1.0)
+    loop.sonar = {k: math.inf for k in loop.sonar}
+    held = loop.run(0.5)
+    assert held.cmd[0] == 0.0 and 'obstacle:memory' in held.reasons
+    memory_s = loop.ctrl.config.safety.echo_memory_s
+    out = loop.run(memory_s)
     assert out.status == 'FOLLOWING goal=2.000,0.000' and out.cmd[0] > 0.0
 
 

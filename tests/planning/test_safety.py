@@ -264,3 +264,120 @@ def test_running_along_a_wall_inside_the_margin_is_not_a_collision():
     assert time_to_collision((x, -1.0, math.pi / 2), 0.3, 0.0, cspace) == math.inf
     assert time_to_collision((x, -1.0, math.pi / 2 - 0.3), 0.3, 0.0, cspace) < 1.0
     assert time_to_collision((x, -1.0, math.pi / 2 + 0.3), 0.3, 0.0, cspace) == math.inf
+
+
+# --- echo memory ------------------------------------------------------------------------
+
+def feed(s, t, pose, **sonar):
+    """Every stream of SafetyLayer ``s`` reports at t (sonars inf unless given), after
+    the pose of that stamp (x, y, theta in odom)."""
+    s.update_pose(*pose, t)
+    for name in ('left', 'center', 'right'):
+        s.update_sonar(name, sonar.get(name, math.inf), t)
+    for name in ('left', 'right'):
+        s.update_cliff(name, FLOOR, t)
+
+
+def seen_on_the_right(config=CFG):
+    """The right sonar sees something 0.10 m off twice, from the origin facing +x:
+    about 0.25 m from the centre at -40 degrees."""
+    s = SafetyLayer(config)
+    feed(s, 0.0, (0.0, 0.0, 0.0), right=0.10)
+    feed(s, 0.05, (0.0, 0.0, 0.0), right=0.10)
+    return s
+
+
+def test_an_echo_left_behind_in_a_blind_wedge_still_limits_the_speed():
+    """Rounding a box's corner: the robot turns right 20 degrees, so what the right sonar
+    saw lies between the right and centre cones, and no sonar sees it now. The memory
+    slows the approach and stops it short of the rim; without it the command passes."""
+    s = seen_on_the_right()
+    feed(s, 0.5, (0.0, 0.0, -0.35))
+    d = s.filter(0.3, 0.0, 0.5)
+    assert 0.05 < d.v < 0.3 and d.reasons == ('obstacle:memory',)
+    # it stays where it was seen while the robot drives at it
+    feed(s, 0.8, (0.08 * math.cos(-0.35), 0.08 * math.sin(-0.35), -0.35))
+    assert s.filter(0.3, 0.0, 0.8).v == 0.0
+    # turning and backing away stay allowed
+    assert s.filter(0.0, 1.0, 0.8).omega == 1.0
+    assert s.filter(-0.05, 0.0, 0.8).v == -0.05
+    # off: only what the sonars see now counts
+    off = seen_on_the_right(SafetyConfig(echo_memory_s=0.0))
+    feed(off, 0.5, (0.0, 0.0, -0.35))
+    assert off.filter(0.3, 0.0, 0.5).v == 0.3
+
+
+def test_a_lone_outlier_is_not_remembered():
+    """One random short reading, never repeated, does not hold the robot once it has
+    turned away, and is gone after echo_memory_confirm_s."""
+    s = SafetyLayer()
+    feed(s, 0.0, (0.0, 0.0, 0.0), right=0.10)
+    feed(s, 0.05, (0.0, 0.0, 0.0), right=3.0, center=3.0)    # it was not there? no: it
+    feed(s, 0.3, (0.0, 0.0, -0.35))                           # was carved or unconfirmed
+    assert s.filter(0.3, 0.0, 0.3).v == 0.3
+    s = SafetyLayer()
+    feed(s, 0.0, (0.0, 0.0, 0.0), right=0.10)
+    feed(s, 0.3, (0.0, 0.0, -0.35))
+    assert s.filter(0.3, 0.0, 0.3).v == 0.3 and len(s.memory) > 0
+    feed(s, 1.0, (0.0, 0.0, -0.35), left=0.4)
+    per_echo = len(seen_on_the_right().memory) // 2
+    assert s.filter(0.3, 0.0, 1.0).v == 0.3 and len(s.memory) == per_echo  # the new one
+
+
+def test_a_farther_echo_through_a_remembered_point_drops_it_a_missing_echo_does_not():
+    s = seen_on_the_right()
+    feed(s, 0.1, (0.0, 0.0, 0.0))                 # no echo: proves nothing
+    feed(s, 0.5, (0.0, 0.0, -0.35))
+    assert s.filter(0.3, 0.0, 0.5).v < 0.3
+    s = seen_on_the_right()
+    feed(s, 0.1, (0.0, 0.0, 0.0), right=1.0)      # the right sonar sees past it
+    feed(s, 0.5, (0.0, 0.0, -0.35))
+    assert s.filter(0.3, 0.0, 0.5).v == 0.3
+
+
+def test_remembered_echoes_expire_and_far_echoes_are_not_kept():
+    s = seen_on_the_right()
+    t = 0.05 + CFG.echo_memory_s + 0.1
+    feed(s, t, (0.0, 0.0, -0.35))
+    assert s.filter(0.3, 0.0, t).v == 0.3 and len(s.memory) == 0
+    s = SafetyLayer()
+    far = CFG.echo_memory_range_m + 0.05
+    feed(s, 0.0, (0.0, 0.0, 0.0), right=far)
+    feed(s, 0.05, (0.0, 0.0, 0.0), right=far)
+    assert len(s.memory) == 0
+
+
+def test_a_reading_waits_for_the_pose_of_its_stamp():
+    """A sonar message that arrives before the pose of its stamp is placed at that pose,
+    not at the older one: turning at 2 rad/s, 50 ms moves it 2.5 cm."""
+    s = SafetyLayer()
+    s.update_pose(0.0, 0.0, 0.0, 0.0)
+    s.update_sonar('right', 0.10, 0.05)           # the robot has turned on by then
+    s.update_pose(0.0, 0.0, -0.1, 0.05)
+    s.update_pose(0.0, 0.0, -0.1, 0.10)
+    s.update_sonar('right', 0.10, 0.10)           # the next one, placed at once
+    pts = s.memory.points_in_base(0.10)
+    n = len(pts) // 2
+    assert n > 0 and np.allclose(pts[:n], pts[n:])
+
+
+def test_bad_poses_and_readings_leave_the_memory_alone():
+    s = seen_on_the_right()
+    n = len(s.memory)
+    s.update_pose(math.nan, 0.0, 0.0, 0.1)
+    s.update_pose(0.0, 0.0, 0.0, math.inf)
+    for bad in (math.nan, -math.inf, 'x'):
+        s.update_sonar('right', bad, 0.1)
+    s.update_sonar('right', 0.1, math.nan)
+    assert len(s.memory) >= n
+    assert s.filter(0.3, 0.0, 0.1).stopped or s.filter(0.3, 0.0, 0.1).v < 0.3
+
+
+@pytest.mark.parametrize('field,value', [
+    ('echo_memory_s', -1.0), ('echo_memory_s', math.nan), ('echo_memory_range_m', 0.0),
+    ('echo_memory_cone_fraction', 1.5), ('echo_memory_carve_m', -0.01),
+    ('echo_memory_confirm_m', 0.0), ('echo_memory_confirm_s', math.inf),
+    ('echo_memory_max_points', 0), ('echo_memory_max_points', 2.5)])
+def test_echo_memory_parameters_are_validated_by_name(field, value):
+    with pytest.raises(PlanningConfigError, match=field):
+        SafetyConfig(**{field: value})

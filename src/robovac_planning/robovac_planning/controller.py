@@ -608,6 +608,7 @@ class MotionController:
             pose_ok = math.isfinite(age) and age <= m.pose_timeout_s
         if pose_ok:
             self._pose, self._had_pose = pose, True
+            self.safety.update_pose(*pose, now if pose_stamp_s is None else _as_float(pose_stamp_s))
 
         # collision detection on last cycle's command (what the measured speeds answer),
         # before anything else: it decides this cycle's mode

@@ -22,7 +22,23 @@
 * silence: if any sonar or cliff stream has not reported within
   ``sensor_timeout_s`` (or never did), everything stops: blind, the robot must not
   move;
-* a NaN or infinite command is treated as a stop.
+* a NaN or infinite command is treated as a stop;
+* memory (``echo_memory_s``): a sonar sees only its cone, so an object seen a moment
+  ago leaves every cone as the robot turns past it, into the blind wedges between
+  them and beside the robot: a box's corner met while rounding it, a jamb when
+  entering a passage. The map is no help there: cones grazing a face clear it (a face
+  met at more than 74.5 degrees from its normal never echoes). So echoes nearer than
+  ``echo_memory_range_m`` are kept as points in odom, at the pose of their stamp,
+  across the central ``echo_memory_cone_fraction`` of the cone, and limit the forward
+  speed by the rule above for ``echo_memory_s``, wherever they now lie around the
+  robot. A later echo from beyond a remembered point (by more than
+  ``echo_memory_carve_m``), with the point in the same central part of that sonar's
+  cone, shows the point was not there and drops it; the cone's edges are left out
+  because a small face there can fall between the rays (the simulator casts three
+  rings of them; the HC-SR04's lobe thins out too). A missing echo drops nothing (a
+  grazing face returns none).
+  Relative motion over a few seconds is what the estimate gets right (gyro and
+  wheels), so the points stay where the sensors saw them, whatever the drift.
 
 Reverse motion is blind (no sensor looks backward), so it is limited to
 ``max_reverse_m_s``; ``predict_footprint_collision`` checks it, and every other
@@ -95,6 +111,13 @@ class SafetyConfig:
     drop_threshold_m: float = 0.06      # floor at ~0.03 m; beyond this: a drop
     sensor_timeout_s: float = 0.5       # 10 cycles: the drivers publish at 20 Hz
     max_reverse_m_s: float = 0.10       # backing is blind
+    echo_memory_s: float = 2.0          # near echoes limit the speed this long (0: off)
+    echo_memory_range_m: float = 0.5    # echoes nearer than this are remembered
+    echo_memory_cone_fraction: float = 0.5  # the central part of the arc remembered
+    echo_memory_carve_m: float = 0.03   # a farther echo past a point by this drops it
+    echo_memory_confirm_m: float = 0.05  # a point counts once a later echo lands this near
+    echo_memory_confirm_s: float = 0.5  # ... within this time; else it was an outlier
+    echo_memory_max_points: int = 600   # the oldest go first
 
     def __post_init__(self):
         for name in ('robot_radius_m', 'control_period_s', 'approach_time_s',
@@ -110,6 +133,22 @@ class SafetyConfig:
         if isinstance(self.cone_samples, bool) or not isinstance(self.cone_samples, int) \
                 or self.cone_samples < 2:
             raise PlanningConfigError(f'cone_samples must be an int >= 2, got {self.cone_samples!r}')
+        for name, low, low_ok in (('echo_memory_s', 0.0, True),
+                                  ('echo_memory_range_m', 0.0, False),
+                                  ('echo_memory_carve_m', 0.0, True),
+                                  ('echo_memory_confirm_m', 0.0, False),
+                                  ('echo_memory_confirm_s', 0.0, False)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or v < low or (v == low and not low_ok):
+                raise PlanningConfigError(f'{name} must be finite and {">=" if low_ok else ">"} '
+                                          f'{low}, got {v!r}')
+        f = self.echo_memory_cone_fraction
+        if isinstance(f, bool) or not isinstance(f, (int, float)) or not 0.0 <= f <= 1.0:
+            raise PlanningConfigError(f'echo_memory_cone_fraction must be in [0, 1], got {f!r}')
+        n = self.echo_memory_max_points
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise PlanningConfigError(f'echo_memory_max_points must be an int >= 1, got {n!r}')
         for kind, mounts, cls in (('sonars', self.sonars, SonarMount),
                                   ('cliffs', self.cliffs, CliffMount)):
             if not isinstance(mounts, dict) or not mounts:
@@ -128,8 +167,8 @@ class SafetyConfig:
 @dataclass(frozen=True)
 class SafetyDecision:
     """The command to send, and why it differs from the request (empty: unchanged).
-    Reasons: 'invalid_command', 'stale:<stream>', 'obstacle:<sonar>', 'drop:<cliff>',
-    'reverse_limit'."""
+    Reasons: 'invalid_command', 'stale:<stream>', 'obstacle:<sonar>', 'obstacle:memory',
+    'drop:<cliff>', 'reverse_limit'."""
 
     v: float
     omega: float
@@ -159,10 +198,19 @@ def sonar_speed_limit(mount: SonarMount, reading: float, age_s: float,
     if r > mount.max_range:
         return math.inf
     pts = _sonar_arc(mount, r, config.cone_samples)
-    dist = np.hypot(pts[:, 0], pts[:, 1])
+    time_to_stop = max(age_s, 0.0) + config.control_period_s + config.approach_time_s
+    return points_speed_limit(pts, time_to_stop, config)
+
+
+def points_speed_limit(pts: np.ndarray, time_to_stop: float, config: SafetyConfig) -> float:
+    """Highest forward speed (m/s) that stops ``stop_distance_m`` short of every point
+    (n, 2) in base_link within ``time_to_stop``: the rim closes in on a point at
+    v cos(bearing), so only points ahead of the axle count (inf: none)."""
+    if len(pts) == 0:
+        return math.inf
+    dist = np.maximum(np.hypot(pts[:, 0], pts[:, 1]), 1e-9)
     closing = pts[:, 0] / dist                          # cos(bearing from the centre)
     room = dist - config.robot_radius_m - config.stop_distance_m
-    time_to_stop = max(age_s, 0.0) + config.control_period_s + config.approach_time_s
     ahead = closing > 1e-9
     if not ahead.any():
         return math.inf
@@ -180,9 +228,11 @@ def is_drop(reading: float, config: SafetyConfig) -> bool:
 
 def limit_command(v: float, omega: float, sonar_ranges: dict, sonar_ages: dict,
                   cliff_ranges: dict, cliff_ages: dict,
-                  config: SafetyConfig = SafetyConfig()) -> SafetyDecision:
+                  config: SafetyConfig = SafetyConfig(),
+                  remembered: np.ndarray | None = None) -> SafetyDecision:
     """The safe version of (v, omega) for these readings (m) and their ages (s); a stream
-    of the config missing from the dicts, or older than the timeout, stops the robot."""
+    of the config missing from the dicts, or older than the timeout, stops the robot.
+    remembered: echo points (n, 2) in base_link that also limit the forward speed."""
     try:
         v = float(v)
         omega = float(omega)
@@ -213,6 +263,12 @@ def limit_command(v: float, omega: float, sonar_ranges: dict, sonar_ages: dict,
             if limit < v:
                 v = max(0.0, limit)
                 reasons.append(f'obstacle:{name}')
+        if remembered is not None and len(remembered):
+            limit = points_speed_limit(
+                remembered, config.control_period_s + config.approach_time_s, config)
+            if limit < v:
+                v = max(0.0, limit)
+                reasons.append('obstacle:memory')
     # drops: no sensor point may move forward
     drops = [(name, m) for name, m in config.cliffs.items()
              if is_drop(ranges_get(cliff_ranges, name), config)]
@@ -239,10 +295,148 @@ def ranges_get(ranges: dict, name: str) -> float:
         return math.nan
 
 
+class EchoMemory:
+    """Near sonar echoes as points in odom, for the safety layer's memory (module
+    docstring): each at the pose of its reading's stamp. A point counts once a later
+    echo lands within ``echo_memory_confirm_m`` of it (the simulator's sonars, like
+    real ones, give rare random readings, and one of them must not hold the robot for
+    seconds); it is dropped unconfirmed after ``echo_memory_confirm_s``, and in any case
+    when older than ``echo_memory_s``, when a later echo comes from beyond it, or when
+    the store is full (oldest first)."""
+
+    def __init__(self, config: SafetyConfig):
+        self.config = config
+        self._points = np.empty((0, 2))
+        self._stamps = np.empty(0)
+        self._confirmed = np.empty(0, dtype=bool)
+        self._poses: list = []              # (stamp, x, y, theta), oldest first
+        self._pending: list = []            # readings newer than the latest pose
+
+    def __len__(self) -> int:
+        return len(self._stamps)
+
+    def update_pose(self, x: float, y: float, theta: float, stamp_s: float) -> None:
+        pose = (float(stamp_s), float(x), float(y), float(theta))
+        if not all(math.isfinite(v) for v in pose):
+            return
+        if self._poses and pose[0] < self._poses[-1][0]:
+            self._poses.clear()             # the clock went back (a restarted sim)
+        if self._poses and pose[0] == self._poses[-1][0]:
+            self._poses[-1] = pose          # the same estimate again, each control cycle
+        else:
+            self._poses.append(pose)
+        keep = pose[0] - 1.0                # readings are looked up within ~0.1 s
+        while len(self._poses) > 2 and self._poses[1][0] <= keep:
+            self._poses.pop(0)
+        self._place(lambda stamp: stamp <= pose[0])
+
+    def _place(self, due) -> None:
+        """Add the pending readings ``due(stamp)`` accepts, in stamp order."""
+        now, later = [], []
+        for item in self._pending:
+            (now if due(item[2]) else later).append(item)
+        self._pending = later
+        for mount, r, stamp in sorted(now, key=lambda item: item[2]):
+            self._add_at(mount, r, stamp)
+
+    def pose_at(self, stamp_s: float):
+        """(x, y, theta) at the stamp, interpolated between the poses either side; the
+        nearest end outside them; None without poses or farther than 0.5 s from them."""
+        if not self._poses:
+            return None
+        t = float(stamp_s)
+        first, last = self._poses[0], self._poses[-1]
+        if t <= first[0] or t >= last[0]:
+            near = first if t <= first[0] else last
+            return near[1:] if abs(t - near[0]) <= 0.5 else None
+        for a, b in zip(self._poses, self._poses[1:]):
+            if a[0] <= t <= b[0]:
+                k = (t - a[0]) / (b[0] - a[0]) if b[0] > a[0] else 1.0
+                dth = math.atan2(math.sin(b[3] - a[3]), math.cos(b[3] - a[3]))
+                return (a[1] + k * (b[1] - a[1]), a[2] + k * (b[2] - a[2]), a[3] + k * dth)
+        return last[1:]
+
+    def add(self, mount: SonarMount, range_m: float, stamp_s: float) -> None:
+        """One reading: carve the points it sees past, then keep its own if near. A
+        reading newer than the latest pose waits for the pose of its stamp (a robot
+        turning at 2 rad/s moves a point 0.25 m out by 2.5 cm in one 50 ms cycle)."""
+        t = float(stamp_s)
+        if not math.isfinite(t):
+            return
+        if self._poses and t > self._poses[-1][0]:
+            self._pending = self._pending[-20:] + [(mount, float(range_m), t)]
+            return
+        self._add_at(mount, float(range_m), t)
+
+    def _add_at(self, mount: SonarMount, range_m: float, stamp_s: float) -> None:
+        c = self.config
+        r = float(range_m)
+        pose = self.pose_at(stamp_s)
+        if pose is None or math.isnan(r) or r == math.inf or r > mount.max_range:
+            return                          # no echo: it proves nothing free
+        r = max(r, mount.min_range)
+        t = float(stamp_s)
+        self._expire(t)
+        x, y, th = pose
+        sx = x + mount.x * math.cos(th) - mount.y * math.sin(th)
+        sy = y + mount.x * math.sin(th) + mount.y * math.cos(th)
+        axis = th + mount.yaw
+        if len(self._stamps):
+            d = self._points - (sx, sy)
+            rng = np.hypot(d[:, 0], d[:, 1])
+            off = np.abs(np.angle(np.exp(1j * (np.arctan2(d[:, 1], d[:, 0]) - axis))))
+            seen_past = (off <= mount.field_of_view / 2.0 * c.echo_memory_cone_fraction + 1e-9) \
+                & (rng < r - c.echo_memory_carve_m)
+            self._keep(~seen_past)
+        if r > c.echo_memory_range_m:
+            return
+        half = mount.field_of_view / 2.0 * c.echo_memory_cone_fraction
+        n = max(2, round(c.cone_samples * c.echo_memory_cone_fraction)) if half > 0 else 1
+        phi = axis + np.linspace(-half, half, n)
+        pts = np.column_stack([sx + r * np.cos(phi), sy + r * np.sin(phi)])
+        # a point this echo lands near, from an earlier reading, is no outlier; nor is the
+        # new one (the sonar's random readings do not repeat in one place)
+        earlier = self._stamps < t
+        d = np.hypot(self._points[earlier, None, 0] - pts[None, :, 0],
+                     self._points[earlier, None, 1] - pts[None, :, 1])
+        near = d <= c.echo_memory_confirm_m
+        self._confirmed[earlier] |= near.any(axis=1)
+        new_ok = near.any(axis=0)
+        m = c.echo_memory_max_points
+        self._points = np.vstack([self._points, pts])[-m:]
+        self._stamps = np.concatenate([self._stamps, np.full(n, t)])[-m:]
+        self._confirmed = np.concatenate([self._confirmed, new_ok])[-m:]
+
+    def _expire(self, now_s: float) -> None:
+        """Drop points older than echo_memory_s, and outliers: points no later echo
+        confirmed within echo_memory_confirm_s."""
+        c = self.config
+        age = now_s - self._stamps
+        self._keep((age <= c.echo_memory_s) & (age >= -0.5)
+                   & (self._confirmed | (age <= c.echo_memory_confirm_s)))
+
+    def _keep(self, keep: np.ndarray) -> None:
+        if not keep.all():
+            self._points, self._stamps = self._points[keep], self._stamps[keep]
+            self._confirmed = self._confirmed[keep]
+
+    def points_in_base(self, now_s: float) -> np.ndarray:
+        """The points younger than ``echo_memory_s`` in base_link at the latest pose
+        ((0, 2) without a pose)."""
+        self._place(lambda stamp: stamp < now_s - 0.1)  # no pose came: the latest will do
+        self._expire(float(now_s))
+        if not self._poses or not self._confirmed.any():
+            return np.empty((0, 2))
+        _, x, y, th = self._poses[-1]
+        d = self._points[self._confirmed] - (x, y)
+        c, s = math.cos(th), math.sin(th)
+        return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
+
+
 class SafetyLayer:
-    """Keeps the latest reading and stamp of every stream; ``filter`` applies
-    ``limit_command`` at time ``now_s`` (the same clock as the stamps, sim time in
-    simulation)."""
+    """Keeps the latest reading and stamp of every stream (and the echo memory);
+    ``filter`` applies ``limit_command`` at time ``now_s`` (the same clock as the stamps,
+    sim time in simulation)."""
 
     def __init__(self, config: SafetyConfig = SafetyConfig()):
         if not isinstance(config, SafetyConfig):
@@ -250,11 +444,21 @@ class SafetyLayer:
         self.config = config
         self._sonar: dict = {}
         self._cliff: dict = {}
+        self.memory = EchoMemory(config)
+
+    def update_pose(self, x: float, y: float, theta: float, stamp_s: float) -> None:
+        """The robot's pose in odom at the stamp, for placing and reading the memory."""
+        self.memory.update_pose(x, y, theta, stamp_s)
 
     def update_sonar(self, name: str, range_m: float, stamp_s: float) -> None:
         if name not in self.config.sonars:
             raise PlanningConfigError(f'unknown sonar {name!r}; known: {sorted(self.config.sonars)}')
         self._sonar[name] = (range_m, float(stamp_s))
+        if self.config.echo_memory_s > 0.0:
+            try:
+                self.memory.add(self.config.sonars[name], float(range_m), float(stamp_s))
+            except (TypeError, ValueError):
+                pass                        # a broken reading: limit_command stops on it
 
     def update_cliff(self, name: str, range_m: float, stamp_s: float) -> None:
         if name not in self.config.cliffs:
@@ -270,7 +474,9 @@ class SafetyLayer:
         sonar_a = {k: now - t for k, (_, t) in self._sonar.items()}
         cliff_r = {k: r for k, (r, _) in self._cliff.items()}
         cliff_a = {k: now - t for k, (_, t) in self._cliff.items()}
-        return limit_command(v, omega, sonar_r, sonar_a, cliff_r, cliff_a, self.config)
+        remembered = self.memory.points_in_base(now) if self.config.echo_memory_s > 0 else None
+        return limit_command(v, omega, sonar_r, sonar_a, cliff_r, cliff_a, self.config,
+                             remembered)
 
 
 def clearance_at(cspace: ConfigurationSpace, x: float, y: float) -> float:

@@ -224,6 +224,13 @@ pid_controller:
       drop_threshold_m: 0.06      # cliff reading beyond this (floor at 0.03): a drop
       sensor_timeout_s: 0.5       # a sonar or cliff stream silent this long: stop
       max_reverse_m_s: 0.1        # backing is blind
+      echo_memory_s: 2.0          # near echoes limit the speed this long after (0: off):
+      echo_memory_range_m: 0.5    #   those nearer than this, as points in odom across
+      echo_memory_cone_fraction: 0.5  # the central half of the cone, dropped when a
+      echo_memory_carve_m: 0.03   #   later echo comes from this far beyond them;
+      echo_memory_confirm_m: 0.05 #   counted once a later echo lands this near
+      echo_memory_confirm_s: 0.5  #   within this time (a lone outlier never is)
+      echo_memory_max_points: 600
     motor:                        # motor_control.MotorControlConfig, eqs 3.59-3.62
       wheel_base_m: 0.235
       speed_per_duty_m_s: 0.35
