@@ -7,6 +7,9 @@ measured in the same run.
   the predictive footprint check on the map, the safety layer, the motor loop) while
   following a 24 m path across a 14 x 14 m map at 5 cm, against the same cycle with
   the predictive check off (what the map check costs). The budget is the tick: 50 ms.
+* ``controller_memory``: the same step with every sonar echoing at 0.45 m, so that the
+  safety layer's echo memory holds its steady load (some 500 points, each reading
+  carving and confirming against them), against the same with the memory off.
 * ``planner_plan``: GoalPlanner's whole plan across that map (padding, inflation,
   labels, coarse-to-fine A*, smoothing), against astar.plan alone on its cost grid.
 * ``planner_no_path``: GoalPlanner's answer to a goal enclosed by walls on a 14 x 14 m
@@ -41,6 +44,7 @@ from robovac_planning.controller import (
     PredictConfig,
 )
 from robovac_planning.planner import GoalPlanner, PlannerConfig
+from robovac_planning.safety import SafetyConfig
 
 DT = 0.05
 
@@ -59,11 +63,14 @@ def _office_map():
     return occ, GridGeometry(0.05, -7.0, -7.0)
 
 
-def controller_cycle(repeat: int, predict: bool) -> dict:
+def controller_cycle(repeat: int, predict: bool, sonar_m: float = math.inf,
+                     memory_s: float = SafetyConfig().echo_memory_s) -> dict:
     """Steps of a controller driving a unicycle along the path (the commanded speeds
-    are what the wheels do: the cost is the controller's, not a plant's)."""
+    are what the wheels do: the cost is the controller's, not a plant's). The sonars
+    read sonar_m every cycle (inf: no echo, so the echo memory stays empty)."""
     occ, geo = _office_map()
-    config = MotionControllerConfig(predict=replace(PredictConfig(), enabled=predict))
+    config = MotionControllerConfig(predict=replace(PredictConfig(), enabled=predict),
+                                    safety=replace(SafetyConfig(), echo_memory_s=memory_s))
     ctrl = MotionController(config)
     ctrl.set_map(inflate(occ, geo))
     ctrl.set_path([(-6.0, -6.0), (6.0, -6.0), (6.0, 6.0)])
@@ -72,7 +79,7 @@ def controller_cycle(repeat: int, predict: bool) -> dict:
     for k in range(repeat + 20):
         t = round(t + DT, 9)
         for name in ('left', 'center', 'right'):
-            ctrl.update_sonar(name, math.inf, t)
+            ctrl.update_sonar(name, sonar_m, t)
         for name in ('left', 'right'):
             ctrl.update_cliff(name, 0.03, t)
         ctrl.update_imu(t, 0.0)
@@ -182,6 +189,9 @@ def main(argv=None) -> int:
     rows = [
         ('controller', 'step, predictive check on', controller_cycle(args.repeat, True),
          'step, predictive check off', controller_cycle(args.repeat, False)),
+        ('controller_memory', 'step, echoes at 0.45 m, memory', controller_cycle(
+            args.repeat, True, 0.45), 'step, echoes at 0.45 m, no memory',
+         controller_cycle(args.repeat, True, 0.45, 0.0)),
         ('planner_plan', 'GoalPlanner, the whole plan', planner_plan(few),
          'astar.plan alone, same grid', astar_plan_alone(few)),
         ('planner_no_path', 'GoalPlanner, connectivity labels', planner_no_path(few),
