@@ -277,6 +277,38 @@ def test_an_obstacle_gone_without_an_echo_holds_only_as_long_as_the_memory():
     assert out.status == 'FOLLOWING goal=2.000,0.000' and out.cmd[0] > 0.0
 
 
+def held_beside_a_remembered_face(config):
+    """A controller following a path along +x whose left sonar saw a face 4.5 cm off
+    at the origin, then turned 20 degrees right of the path: the face lies 60 degrees
+    to its left, 1 cm beyond the stop distance (a jamb entering a passage off its
+    axis). Returns the output of the next cycle (no sonar sees the face now)."""
+    ctrl = MotionController(config)
+    ctrl.set_path([(0.0, 0.0), (2.0, 0.0)])
+
+    def cycle(t, pose, left):
+        for name, r in (('left', left), ('center', math.inf), ('right', math.inf)):
+            ctrl.update_sonar(name, r, t)
+        for name in ('left', 'right'):
+            ctrl.update_cliff(name, FLOOR, t)
+        ctrl.update_imu(t, 0.0)
+        return ctrl.step(t, pose, (0.0, 0.0), 0.0, t)
+
+    for k in range(3):                  # each reading waits for the pose of its stamp
+        cycle(10.0 + 0.05 * k, (0.0, 0.0, 0.0), 0.045)
+    return cycle(10.15, (0.0, 0.0, -0.35), math.inf)
+
+
+def test_held_by_a_remembered_face_beside_it_turns_away_from_it():
+    out = held_beside_a_remembered_face(NO_LOOK)
+    assert 'obstacle:memory' in out.reasons and 'memory:steer' in out.reasons
+    assert out.cmd[0] == 0.0 and out.cmd[1] < 0.0       # on the spot, away from the face
+    # without the steer it creeps on towards the face at the memory's limit
+    no_steer = replace(NO_LOOK, predict=replace(NO_LOOK.predict, steer_max_rad=0.0))
+    out = held_beside_a_remembered_face(no_steer)
+    assert 'obstacle:memory' in out.reasons and 'memory:steer' not in out.reasons
+    assert 0.0 < out.cmd[0] < NO_LOOK.predict.steer_speed_m_s
+
+
 NO_RETREAT = MotionControllerConfig(motion=MotionConfig(
     look_after_s=0.0, standstill_every_s=0.0, drop_retreat_m=0.0))
 

@@ -678,6 +678,12 @@ class MotionController:
                     reasons.append('predict:steer')
         # the sensors have the last word
         decision = self.safety.filter(v, w, now)
+        if source == 'pid' and pose_ok and 'obstacle:memory' in decision.reasons:
+            steer = self._steer_past_memory(pose, request, decision.v, now)
+            if steer is not None:
+                reasons.extend(decision.reasons)
+                reasons.append('memory:steer')
+                decision = self.safety.filter(*steer, now)
         reasons.extend(decision.reasons)
         cmd = (decision.v, decision.omega)
         duty = self.motor.update(cmd[0], cmd[1], left, right, dt)
@@ -821,6 +827,37 @@ class MotionController:
                 heading = theta + sign * k * p.steer_step_rad
                 if self._predict((x, y, heading), speed, 0.0, margin) >= 1.0:
                     return (speed, 0.0) if k == 0 else (0.0, sign * p.steer_turn_rate_rad_s)
+        return None
+
+    def _steer_past_memory(self, pose, request, v: float, now: float):
+        """A turn on the spot that frees a robot the safety layer's echo memory holds,
+        or None: the nearest heading within steer_max_rad along which the remembered
+        echoes (and the predictive check on the map) let it creep at steer_speed_m_s,
+        preferring the side the PID turns to. A wall ahead leaves no such heading and
+        the robot stays held (BLOCKED, then a new plan), as with the live sonars.
+
+        Why: entering a passage off its axis (the estimate a few cm off), the robot
+        has one jamb's face remembered ahead beside it; the memory holds the forward
+        speed near zero while the PID keeps the heading that brings the rim to the
+        jamb's corner (2fa8e85's first bench run: held to 0.015 m/s, it crept on and
+        touched). Turning away from the remembered face lets it creep towards the
+        passage's middle instead, the map permitting."""
+        p = self.config.predict
+        speed = min(request[0], p.steer_speed_m_s)
+        if p.steer_max_rad <= 0.0 or request[0] <= 0.0 or v >= speed:
+            return None
+        x, y, theta = pose
+        check = p.enabled and self.cspace is not None
+        margin = self._margin_at(pose) if check else 0.0
+        prefer = 1.0 if request[1] >= 0.0 else -1.0
+        for k in range(1, int(p.steer_max_rad / p.steer_step_rad + 1e-9) + 1):
+            for sign in (prefer, -prefer):
+                turn = sign * k * p.steer_step_rad
+                if self.safety.memory_speed_limit(now, turn) < speed:
+                    continue
+                if check and self._predict((x, y, theta + turn), speed, 0.0, margin) < 1.0:
+                    continue
+                return 0.0, sign * p.steer_turn_rate_rad_s
         return None
 
     def _margin_at(self, pose) -> float:

@@ -450,6 +450,18 @@ class SafetyLayer:
         """The robot's pose in odom at the stamp, for placing and reading the memory."""
         self.memory.update_pose(x, y, theta, stamp_s)
 
+    def memory_speed_limit(self, now_s: float, turn_rad: float = 0.0) -> float:
+        """The forward speed (m/s) the echo memory alone would allow with the robot
+        turned on the spot by turn_rad (inf: nothing remembered ahead)."""
+        if self.config.echo_memory_s <= 0.0:
+            return math.inf
+        pts = self.memory.points_in_base(float(now_s))
+        if turn_rad:
+            c, s = math.cos(turn_rad), math.sin(turn_rad)
+            pts = np.column_stack([c * pts[:, 0] + s * pts[:, 1], -s * pts[:, 0] + c * pts[:, 1]])
+        return points_speed_limit(pts, self.config.control_period_s + self.config.approach_time_s,
+                                  self.config)
+
     def update_sonar(self, name: str, range_m: float, stamp_s: float) -> None:
         if name not in self.config.sonars:
             raise PlanningConfigError(f'unknown sonar {name!r}; known: {sorted(self.config.sonars)}')
