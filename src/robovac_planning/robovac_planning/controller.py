@@ -4,7 +4,8 @@ contract:
 
     pose -> PositionController (eqs 3.64-3.69) -> or a fresh external /cmd_vel
          -> predictive footprint check (eqs 3.15-3.17 run forward on the map)
-         -> SafetyLayer (sonar, cliff, silence, NaN)
+         -> SafetyLayer (sonar, cliff, silence, NaN, the echo memory; held by
+            the memory with the remembered face beside it, a turn away from it)
          -> MotorController (eqs 3.59-3.62) -> duties
     CollisionDetector (the seed's pseudo-code) + ImpactDetector -> back off
 
@@ -46,8 +47,9 @@ FOLLOWING, and if the path still leads to the edge the robot is held again and
 BLOCKED tells the planner, whose map now has the drop.
 
 Pure Python in the cycle on purpose: every quantity is a scalar, and the per-cycle cost
-(0.15 ms, the predictive check on a 14 x 14 m map included: make bench-costs) is
-dominated by the safety layer's small arrays; a new plan is densified once, with
+(0.15 ms, the predictive check on a 14 x 14 m map included; 0.55 ms with the echo
+memory at its steady load: make bench-costs) is dominated by the safety layer's small
+arrays; a new plan is densified once, with
 path_smoothing.densify.
 """
 from __future__ import annotations
