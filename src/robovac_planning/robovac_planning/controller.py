@@ -852,14 +852,15 @@ class MotionController:
         check = p.enabled and self.cspace is not None
         margin = self._margin_at(pose) if check else 0.0
         prefer = 1.0 if request[1] >= 0.0 else -1.0
-        for k in range(1, int(p.steer_max_rad / p.steer_step_rad + 1e-9) + 1):
-            for sign in (prefer, -prefer):
-                turn = sign * k * p.steer_step_rad
-                if self.safety.memory_speed_limit(now, turn) < speed:
-                    continue
-                if check and self._predict((x, y, theta + turn), speed, 0.0, margin) < 1.0:
-                    continue
-                return 0.0, sign * p.steer_turn_rate_rad_s
+        turns = [sign * k * p.steer_step_rad
+                 for k in range(1, int(p.steer_max_rad / p.steer_step_rad + 1e-9) + 1)
+                 for sign in (prefer, -prefer)]
+        for turn, limit in zip(turns, self.safety.memory_speed_limits(now, turns)):
+            if limit < speed:
+                continue
+            if check and self._predict((x, y, theta + turn), speed, 0.0, margin) < 1.0:
+                continue
+            return 0.0, math.copysign(p.steer_turn_rate_rad_s, turn)
         return None
 
     def _margin_at(self, pose) -> float:

@@ -428,9 +428,13 @@ class EchoMemory:
         if not self._poses or not self._confirmed.any():
             return np.empty((0, 2))
         _, x, y, th = self._poses[-1]
-        d = self._points[self._confirmed] - (x, y)
-        c, s = math.cos(th), math.sin(th)
-        return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
+        return _in_frame(self._points[self._confirmed] - (x, y), th)
+
+
+def _in_frame(d: np.ndarray, theta: float) -> np.ndarray:
+    """Vectors (n, 2) expressed in a frame turned by theta."""
+    c, s = math.cos(theta), math.sin(theta)
+    return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
 
 
 class SafetyLayer:
@@ -450,17 +454,15 @@ class SafetyLayer:
         """The robot's pose in odom at the stamp, for placing and reading the memory."""
         self.memory.update_pose(x, y, theta, stamp_s)
 
-    def memory_speed_limit(self, now_s: float, turn_rad: float = 0.0) -> float:
+    def memory_speed_limits(self, now_s: float, turns_rad) -> list[float]:
         """The forward speed (m/s) the echo memory alone would allow with the robot
-        turned on the spot by turn_rad (inf: nothing remembered ahead)."""
+        turned on the spot by each of turns_rad (inf: nothing remembered ahead)."""
         if self.config.echo_memory_s <= 0.0:
-            return math.inf
+            return [math.inf for _ in turns_rad]
         pts = self.memory.points_in_base(float(now_s))
-        if turn_rad:
-            c, s = math.cos(turn_rad), math.sin(turn_rad)
-            pts = np.column_stack([c * pts[:, 0] + s * pts[:, 1], -s * pts[:, 0] + c * pts[:, 1]])
-        return points_speed_limit(pts, self.config.control_period_s + self.config.approach_time_s,
-                                  self.config)
+        react = self.config.control_period_s + self.config.approach_time_s
+        return [points_speed_limit(_in_frame(pts, turn), react, self.config)
+                for turn in turns_rad]
 
     def update_sonar(self, name: str, range_m: float, stamp_s: float) -> None:
         if name not in self.config.sonars:
