@@ -805,6 +805,37 @@ def test_a_map_that_opens_the_gap_is_taken_at_once_as_a_strict_plan():
     assert p.step(30.0).status == 'SUCCEEDED goal=3.500,1.500'
 
 
+def test_a_robot_looking_at_the_crossing_finishes_the_look_before_a_strict_plan_elsewhere():
+    # bench-motion: at the passage's mouth, a map that had cleared a stretch of the wall
+    # from afar gave a cheaper strict plan through it, and the robot turned back to a
+    # wall it had been stopped at. Within probe_commit_m of the crossing it stays.
+    cfg = PlannerConfig(min_replan_period_s=0.0)
+    elsewhere = walled()
+    elsewhere[6:15, 39:41] = 0                 # y 0.30 .. 0.75 reads as a gap
+    p, u = ready(walled(), pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5), config=cfg)
+    assert u.status.endswith('probe=1')
+    stop = stop_before_obstacle(u.path, walled())
+    p.update_pose(*stop, 0.0, 1.0)
+    p.update_map(elsewhere, GEO, 1.5)
+    assert p.step(1.5) is None and p.probing          # the probe path stays
+    # the look ends: the controller stops the robot, a probe mark, the strict plan
+    p.on_controller_status(f'BLOCKED goal={end_of(u.path)}', 4.0)
+    u = p.step(4.0)
+    assert u.status.endswith('probe=0') and not p.probing
+    assert (crossing(u.path, 1.95, 2.05)[:, 1] < 0.75).all()
+    # the same map while the robot is still far from the crossing: taken at once
+    p, u = ready(walled(), pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5), config=cfg)
+    p.update_map(elsewhere, GEO, 1.0)
+    u = p.step(1.0)
+    assert 'probe_opened' in u.message and not p.probing
+    # ... and with probe_commit_m 0 (off) even at the crossing
+    p, u = ready(walled(), pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5),
+                 config=PlannerConfig(min_replan_period_s=0.0, probe_commit_m=0.0))
+    p.update_pose(*stop, 0.0, 1.0)
+    p.update_map(elsewhere, GEO, 1.5)
+    assert 'probe_opened' in p.step(1.5).message
+
+
 @pytest.mark.parametrize('report', ['BLOCKED goal={}', 'COLLISION goal={} count=1'])
 def test_blocked_on_probe_plans_max_probes_times_ends_unreachable(report):
     occ = walled()
@@ -994,6 +1025,8 @@ def test_probe_parameters_are_checked():
         PlannerConfig(probe_cost=4.0)       # unknown 3 + soft 2 would be dearer
     with pytest.raises(PlanningConfigError, match='probe_mark_radius_m'):
         PlannerConfig(probe_mark_radius_m=math.inf)
+    with pytest.raises(PlanningConfigError, match='probe_commit_m'):
+        PlannerConfig(probe_commit_m=-0.1)
     for bad in (0.5, math.nan, math.inf):      # below 1 a shallow crossing would cost more
         with pytest.raises(PlanningConfigError, match='probe_depth_power'):
             PlannerConfig(probe_depth_power=bad)

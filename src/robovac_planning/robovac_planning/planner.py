@@ -82,8 +82,15 @@ ahead some seconds.
    of the believed-occupied cells, where its sonars look through a real gap from close
    range.
 2. While probing, every new map is tried with the strict plan first; when it succeeds
-   that plan is published at once (``PLANNED ... probe=0``). A new map blocks a probe
-   path only where it closes cells away from the planned crossing ('path_blocked').
+   that plan is published at once (``PLANNED ... probe=0``). Not so once the robot is
+   within ``probe_commit_m`` of the crossing's middle and the strict plan goes through
+   cells that opened since the probe farther than that from the robot: the robot is
+   looking at the crossing from close range, and the look ends in a few seconds (the
+   map opens the crossing, or the controller stops the robot: step 3), while the
+   stretch that opened far away was cleared from afar by cones moving along it. In
+   bench-motion runs such a switch took the robot from the passage's mouth back to
+   walls it had been stopped at, twice in one goal. A new map blocks a probe path only
+   where it closes cells away from the planned crossing ('path_blocked').
 3. When the controller reports BLOCKED or COLLISION for a probe plan, the robot has
    stood in front of the cells long enough to look (the mapper had ~3 s of sonar at
    close range, the side sonars some 0.15 m along the wall either way): a probe mark
@@ -190,13 +197,18 @@ class PlannerConfig:
     goal_confirm_m: float = 1.0         # a blocked goal farther than this is probed too
     probe_mark_radius_m: float = 0.15   # looked-at wall: its occupied cells this near a
                                         # probe mark are confirmed (no later probe crosses)
+    probe_commit_m: float = 0.6         # a robot this near a probe's crossing finishes
+                                        # looking before a strict plan elsewhere is taken
+                                        # (the 30 deg cone is 0.32 m wide at 0.6 m: it
+                                        # sees through a 0.43 m passage; 0: off)
     cspace: CSpaceConfig = field(default_factory=CSpaceConfig)
 
     def __post_init__(self):
         for name in ('waypoint_spacing_m', 'pad_margin_m', 'max_grid_m', 'deviation_m'):
             _check(name, getattr(self, name), 'finite and > 0', lambda v: v > 0)
         for name in ('start_snap_m', 'goal_snap_m', 'mark_radius_m', 'mark_lifetime_s',
-                     'min_replan_period_s', 'probe_mark_radius_m', 'goal_confirm_m',
+                     'min_replan_period_s', 'probe_mark_radius_m', 'probe_commit_m',
+                     'goal_confirm_m',
                      'path_hysteresis_m', 'max_goal_time_s'):
             _check(name, getattr(self, name), 'finite and >= 0', lambda v: v >= 0)
         v = self.probe_detour_factor
@@ -367,6 +379,7 @@ class GoalPlanner:
         self._probe_marks: list[tuple[float, float]] = []    # of this goal
         self._probe_recheck = False             # a new map: try the strict plan again
         self._probe_crossing: np.ndarray | None = None  # (k, 2) its believed-occupied cells
+        self._probe_strict = None       # (cost, geometry) of the strict grid then
         self._probe_cache_key = None
         self._probe_cache: tuple | None = None  # (relaxed cost, labels)
 
@@ -562,6 +575,9 @@ class GoalPlanner:
         self.last_plan_ms = res.plan_time_ms
         self._plan_map = (self._occupancy, self._geometry)  # update_map copies, never edits
         self._probe_crossing = np.array(crossing).reshape(-1, 2) if res.probe else None
+        if res.probe:                   # the strict grid the probe was planned beside
+            cspace = self._cache[0]
+            self._probe_strict = (cspace.cost, cspace.geometry)
 
     def _search(self, start, now: float, allow_probe: bool) -> tuple[PlanResult, list]:
         """plan's search, leaving the current path alone: the result and the probe
@@ -813,13 +829,18 @@ class GoalPlanner:
         """A new map while probing: the strict plan, published if it works now (the
         robot looked and the map opened) and costs less than the probe plan (a detour
         dearer than probe_detour_factor times the probe plan made the probe; one between
-        the two keeps it: no flapping); else None and the probe path stays."""
+        the two keeps it: no flapping), unless the robot is within probe_commit_m of the
+        middle of the probe's crossing and the strict plan goes through cells that
+        opened since the probe, farther than probe_commit_m from the robot (the look at
+        the crossing is not done); else None and the probe path stays."""
         try:
             r, _ = self._search(None, now, allow_probe=False)
         except Unreachable:
             return None
         if r.cost >= self.last_result.cost:
             return None                 # a detour dearer than looking at the wall
+        if self._looking_at_crossing() and self._opens_far_from_robot(r.poses[:, :2]):
+            return None                 # looking from close range: let the look end
         self._commit(r, [])
         self.probing = False
         self.replans += 1
@@ -831,6 +852,27 @@ class GoalPlanner:
         return Update(self.status_line(), r.poses,
                       f'replan (probe_opened): the map opened the way, strict plan of '
                       f'{len(r.poses)} poses, {r.length_m:.2f} m, {r.plan_time_ms:.0f} ms')
+
+    def _looking_at_crossing(self) -> bool:
+        """Is the robot within probe_commit_m of the middle of the probe's crossing?"""
+        crossing = self._probe_crossing
+        if crossing is None or not len(crossing) or self.pose is None:
+            return False
+        return math.dist(crossing.mean(axis=0), self.pose[:2]) <= self.config.probe_commit_m
+
+    def _opens_far_from_robot(self, points: np.ndarray) -> bool:
+        """Does a path (points (n, 2)) pass cells that were impassable when the probe was
+        planned and lie farther than probe_commit_m from the robot (a stretch of wall
+        the map has cleared since, not the one the robot looks at)?"""
+        cost, geo = self._probe_strict
+        dense = densify(np.asarray(points, dtype=float), geo.resolution)
+        cells = np.floor((dense - (geo.origin_x, geo.origin_y)) / geo.resolution).astype(int)
+        h, w = cost.shape
+        inside = (cells[:, 1] >= 0) & (cells[:, 1] < h) & (cells[:, 0] >= 0) & (cells[:, 0] < w)
+        opened = np.zeros(len(dense), dtype=bool)
+        opened[inside] = ~np.isfinite(cost[cells[inside, 1], cells[inside, 0]])
+        far = np.hypot(*(dense - self.pose[:2]).T) > self.config.probe_commit_m
+        return bool((opened & far).any())
 
     def _mark_probe(self, now: float) -> str:
         """The controller held the robot in front of the probe path's believed-occupied
