@@ -742,6 +742,24 @@ def test_probe_crosses_the_closed_gap_straight_when_the_goal_lies_beyond():
     assert p.diagnostics()['probes'] == 1 and p.diagnostics()['probing'] == 1
 
 
+def test_a_probe_path_meets_its_crossing_straight():
+    # approaching from the side, the floor stretches join the crossing on its own line
+    # for PROBE_LEAD_M before and after the inflated band, so the robot enters and
+    # leaves the wall straight (a turn at the band's edge entered a passage obliquely)
+    from robovac_planning.planner import PROBE_LEAD_M
+    _p, u = ready(walled(), pose=(1.0, 0.5, 0.0), goal=(3.0, 2.5))
+    assert u.status.endswith('probe=1')
+    # the band: cells within radius + margin of the wall's cells, centres 1.825 .. 2.175
+    band = (1.95 - 0.125, 2.05 + 0.125)
+    lead = crossing(u.path, band[0] - PROBE_LEAD_M, band[1] + PROBE_LEAD_M)
+    assert np.ptp(lead[:, 1]) < 1e-9
+    assert lead[:, 0].min() < band[0] - PROBE_LEAD_M + 0.01
+    assert lead[:, 0].max() > band[1] + PROBE_LEAD_M - 0.01
+    # where the floor leaves no room for the lead (the start beside the band), none
+    _p, u = ready(walled(), pose=(1.70, 0.5, 0.0), goal=(3.0, 2.5))
+    assert u.status.endswith('probe=1') and u.path[0, :2] == pytest.approx([1.70, 0.5])
+
+
 def test_probe_prefers_a_partly_reopened_gap_to_solid_wall():
     # the robot looked at the gap from the side: its middle four cells are no longer
     # occupied (uncertain), only the jambs' inflation still closes it for the strict plan
@@ -859,13 +877,13 @@ def test_blocked_on_probe_plans_max_probes_times_ends_unreachable(report):
     assert p.path is None and not p.probing
     # each probe marked where it looked and crossed elsewhere, clear of every stretch
     # looked at before (mark disc + radius + margin = 0.335 m), so the probes step
-    # along the wall on both sides of the straight line
+    # along the wall: each to the nearest stretch not looked at from where the robot
+    # stood (on the last crossing's line: the path meets a crossing straight)
     assert len(p.probe_marks) == 4
     assert all(1.95 <= x <= 2.05 for x, _ in p.probe_marks)
     for k, y in enumerate(crossings[1:], 1):
         assert min(abs(y - my) for _, my in p.probe_marks[:k]) >= 0.335 - RES
-    assert min(crossings) < 1.5 < max(crossings)
-    assert max(abs(y - 1.5) for y in crossings) < 0.8
+    assert all(abs(b - a) < 0.4 for a, b in zip(crossings, crossings[1:]))
     # never spins: nothing more, whatever comes
     p.update_map(occ, GEO, t + 1.0)
     p.on_controller_status(report.format('3.500,1.500'), t + 2.0)

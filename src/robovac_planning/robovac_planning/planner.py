@@ -140,6 +140,7 @@ from .config_space import (
 from .path_smoothing import (
     cells_to_points,
     densify,
+    line_of_sight,
     segment_cells,
     shortcut,
     smooth_path,
@@ -158,6 +159,8 @@ EMPTY_PATH = np.zeros((0, 3))
 WINDOW_STEP = 16                    # cells: the planning grid's bounds move in these steps
 PROBE_CROSSING_TOL_M = 0.15         # a probe path's crossing may grow this much, see
                                     # GoalPlanner._path_blocked
+PROBE_LEAD_M = 0.2                  # a probe path meets its crossing straight for this
+                                    # long, see GoalPlanner._smooth_probe
 
 
 @dataclass(frozen=True)
@@ -981,7 +984,13 @@ class GoalPlanner:
         and the runs across believed-occupied cells (impassable in the strict grid) are
         shortened separately, so the crossing stays where and as A* made it (a shortcut
         from the floor before the wall to the floor beyond would be allowed to cross the
-        wall obliquely, elsewhere). Corner points (n, 2)."""
+        wall obliquely, elsewhere). The floor stretches meet the crossing along its own
+        line for PROBE_LEAD_M where the floor allows (``_lead``): the robot enters and
+        leaves straight. Why: a floor stretch shortened to the crossing's first cell
+        turned onto it there, at the inflation's edge, and the position controller,
+        turning while it drives, entered motion_passages' passage at 33 degrees; 0.43 m
+        crossed at that angle leaves 1.5 cm a side, and its rim passed the jamb's corner
+        at 8 mm (bench-motion, seed 1's first goal, at 1f49a3c). Corner points (n, 2)."""
         strict = cspace.cost
         cells = [(int(c[0]), int(c[1])) for c in path]
         runs = []
@@ -991,8 +1000,21 @@ class GoalPlanner:
                 runs[-1][1].append(c)
             else:
                 runs.append((crossing, [c]))
+        n = max(1, round(PROBE_LEAD_M / cspace.geometry.resolution))
         corners = []
-        for _, run in runs:
+        for k, (crossing, run) in enumerate(runs):
+            if not crossing:
+                run = list(run)
+                if k + 1 < len(runs):       # the floor before a crossing: end on its line
+                    ahead = runs[k + 1][1]
+                    lead = _lead(ahead[0], ahead[-1], n, run[-1], strict, cost)
+                    if lead is not None:
+                        run.append(lead)
+                if k > 0:                   # ... and after one: start on its line
+                    behind = runs[k - 1][1]
+                    lead = _lead(behind[-1], behind[0], n, run[0], strict, cost)
+                    if lead is not None:
+                        run.insert(0, lead)
             corners.extend(shortcut(run, cost))
         return cells_to_points(corners, cspace.geometry)
 
@@ -1161,6 +1183,29 @@ class GoalPlanner:
         closed by nothing else (an unknown cell with unknown_cost inf is)?"""
         c = self.config.cspace
         return math.isfinite(c.unknown_cost) or not uncertain(self._cache_occ[cy, cx], c)
+
+
+def _lead(edge, far, n: int, floor_end, strict: np.ndarray, cost: np.ndarray):
+    """The cell up to n cells from a crossing's edge cell ``edge``, on the line from its
+    other end ``far`` through ``edge`` (away from the wall), from which the straight
+    segment to ``edge`` crosses only passable floor (``strict`` finite) and which the
+    floor stretch's end ``floor_end`` sees (line of sight on the probe grid ``cost``);
+    None when no such cell, or the crossing is a single cell (no line)."""
+    dy, dx = edge[0] - far[0], edge[1] - far[1]
+    norm = math.hypot(dy, dx)
+    if norm == 0.0:
+        return None
+    h, w = strict.shape
+    for k in range(n, 0, -1):
+        cell = (round(edge[0] + dy / norm * k), round(edge[1] + dx / norm * k))
+        if cell == tuple(edge) or not (0 <= cell[0] < h and 0 <= cell[1] < w):
+            continue
+        line = segment_cells(cell, edge)[:-1]
+        if all(math.isfinite(strict[c]) for c in line if 0 <= c[0] < h and 0 <= c[1] < w) \
+                and all(0 <= c[0] < h and 0 <= c[1] < w for c in line) \
+                and line_of_sight(cost, floor_end, cell):
+            return cell
+    return None
 
 
 def _disc(shape, geo: GridGeometry, x: float, y: float, r: float):
