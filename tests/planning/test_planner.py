@@ -204,6 +204,42 @@ def test_a_robot_standing_in_the_drop_marks_it_made_backs_out_of_them():
     assert u.status == 'UNREACHABLE goal=0.600,1.500 reason=start_blocked'
 
 
+def test_a_robot_ringed_by_drop_marks_leaves_the_way_it_came():
+    """living_room, bench-motion (1f49a3c, seed 0): tipped onto its caster at the hole's
+    edge, the fast filter's estimate swung 0.25 m for a second and the drop marks of
+    that second ringed the robot 0.25 m wide. The cells its centre has driven over are
+    floor, whatever the map says now: the start snap may cross them."""
+    occ = room()
+    x, y = 3.0, 1.5
+    yy, xx = np.mgrid[0:occ.shape[0], 0:occ.shape[1]]
+    ring = np.hypot((xx + 0.5) * RES - x, (yy + 0.5) * RES - y) <= 0.25
+    occ[ring] = OCCUPIED
+    # no track (a planner that has only this pose): every line out crosses the ring
+    p, u = ready(occ, pose=(x, y, 0.0), goal=(0.6, 1.5))
+    assert u.status == 'UNREACHABLE goal=0.600,1.500 reason=start_blocked'
+    # the same map, the robot having driven in from the west: out along its track
+    p = GoalPlanner(PlannerConfig())
+    p.update_map(occ, GEO, 0.0)
+    for k in range(41):
+        p.update_pose(2.0 + k * 0.025, 1.5, 0.0, 0.0)
+    p.set_goal(0.6, 1.5, 0.0)
+    u = p.step(0.0)
+    assert check_status(u.status) == 'PLANNED', u.status
+    assert p.last_result.start_snap_m > 0.25 and (u.path[1:, 0] < x).all()
+    out = u.path[1, :2] - (x, y)
+    assert out[0] < 0 and abs(out[1]) < 0.2 * abs(out[0])           # west, back in
+    # driven in from the south, the way out is south, not across the ring to the west
+    p = GoalPlanner(PlannerConfig())
+    p.update_map(occ, GEO, 0.0)
+    for k in range(41):
+        p.update_pose(3.0, 0.5 + k * 0.025, 0.0, 0.0)
+    p.set_goal(0.6, 1.5, 0.0)
+    u = p.step(0.0)
+    assert check_status(u.status) == 'PLANNED', u.status
+    out = u.path[1, :2] - (x, y)
+    assert out[1] < 0 and abs(out[0]) < 0.2 * abs(out[1])           # south, back in
+
+
 def test_goal_too_close_to_an_obstacle_snaps_within_goal_snap_else_goal_blocked():
     occ = room()
     occ[28:32, 58:62] = OCCUPIED            # a 20 cm box at (2.9..3.1, 1.4..1.6)

@@ -119,6 +119,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -159,6 +160,8 @@ EMPTY_PATH = np.zeros((0, 3))
 WINDOW_STEP = 16                    # cells: the planning grid's bounds move in these steps
 PROBE_CROSSING_TOL_M = 0.15         # a probe path's crossing may grow this much, see
                                     # GoalPlanner._path_blocked
+TRACK_STEP_M = 0.025                # the robot's own track: a point each this far ...
+TRACK_POINTS = 200                  # ... the last 5 m of it, see GoalPlanner._snap_start
 PROBE_LEAD_M = 0.2                  # a probe path meets its crossing straight for this
                                     # long, see GoalPlanner._smooth_probe
 
@@ -378,6 +381,7 @@ class GoalPlanner:
         self._pending_exploring = False         # the pending replan is one of them
         self._revealed: set[tuple[int, int]] = set()    # cells that excused one, this goal
         self._plan_map: tuple | None = None     # (occupancy, geometry) the path was planned on
+        self._track: deque = deque(maxlen=TRACK_POINTS)    # where the robot's centre went
         self.probing = False                    # the current path is a probe plan
         self._probe_marks: list[tuple[float, float]] = []    # of this goal
         self._probe_recheck = False             # a new map: try the strict plan again
@@ -463,6 +467,8 @@ class GoalPlanner:
         if not all(math.isfinite(v) for v in (x, y, yaw)):
             return
         self.pose = (float(x), float(y), float(yaw))
+        if not self._track or math.dist(self._track[-1], self.pose[:2]) >= TRACK_STEP_M:
+            self._track.append(self.pose[:2])
         if self.state == PLANNED and self.path is not None:
             d, _ = _distance_to_polyline(self.path[:, :2], self.pose[:2])
             if d > self.config.deviation_m:
@@ -1101,12 +1107,21 @@ class GoalPlanner:
         between them, not over one. Cells within half the radius of the robot's centre
         hold nothing the robot is not standing on: a mark there is the estimate's error
         (bench-motion living_room: drop marks made while the robot backed off the hole's
-        edge lay 2-5 cm behind its estimated centre, and every line out crossed one)."""
+        edge lay 2-5 cm behind its estimated centre, and every line out crossed one).
+        Nor do the cells of the robot's own track (its last TRACK_POINTS poses, a point
+        every TRACK_STEP_M): its centre went there, so they are floor, and the way it
+        came is a way out. In a bench-motion run (1f49a3c, living_room) the robot tipped
+        onto its front caster at the hole's edge, the fast filter took the tilt for a
+        deceleration and the estimate swung 0.25 m back and forth for a second; the drop
+        marks of that second ringed the robot 0.25 m wide, and the next goal ended
+        start_blocked at once."""
         occupied = cspace.clearance_m <= 0.0
         geo = cspace.geometry
         body = 0.5 * cspace.config.robot_radius_m
+        trodden = {geo.world_to_cell(x, y) for x, y in self._track}
         for snapped in _passable_near(cspace, start, cell, self.config.start_snap_m):
-            if not any(occupied[c] and math.dist(geo.cell_to_world(*c), start) > body
+            if not any(occupied[c] and c not in trodden
+                       and math.dist(geo.cell_to_world(*c), start) > body
                        for c in segment_cells(cell, snapped)[1:]):
                 return snapped
         return None
