@@ -20,6 +20,7 @@ from robovac_planning.path_smoothing import (
     segment_cells,
     shortcut,
     smooth_path,
+    straight_through_throats,
 )
 
 
@@ -134,3 +135,40 @@ def test_bad_paths_are_refused():
     with pytest.raises(PlanningConfigError):
         shortcut([(1, 1), (2, 2), (3, 3)], cost)
     assert shortcut([(0, 0)], cost) == [(0, 0)]
+
+
+def _gap_world(gap_cells=8, wall_only=False):
+    """A 4 x 3 m grid at 5 cm: a wall at x 1.95 .. 2.05 with a gap of ``gap_cells`` from
+    y 1.30 up (or, wall_only, the wall's south half alone, no north jamb)."""
+    occ = np.zeros((60, 80), dtype=np.int8)
+    occ[:, 39:41] = OCCUPIED
+    occ[26:26 + gap_cells, 39:41] = 0
+    if wall_only:
+        occ[26:, 39:41] = 0
+    geo = GridGeometry(0.05, 0.0, 0.0)
+    return occ, geo, inflate(occ, geo)
+
+
+def test_straight_through_throats_crosses_on_the_axis_through_the_middle():
+    occ, geo, cs = _gap_world()
+    r = cs.config.inflation_radius_m
+    oblique = np.array([[1.0, 0.9], [3.0, 2.1]])        # through (2.0, 1.5) at 31 degrees
+    out = straight_through_throats(oblique, cs.cost, occ >= OCCUPIED, geo, r, 0.04, 0.2)
+    assert out[0] == pytest.approx([1.0, 0.9]) and out[-1] == pytest.approx([3.0, 2.1])
+    dense = densify(out, 0.005)
+    inside = dense[np.abs(dense[:, 0] - 2.0) <= 0.17]
+    assert np.abs(inside[:, 1] - 1.50).max() < 1e-9       # on the axis, in the middle
+    for p in densify(out, 0.0125):                         # never an impassable cell
+        assert np.isfinite(cs.cost[geo.world_to_cell(*p)])
+    # a path ending inside the throat (the goal there) is left as it is
+    short = np.array([[1.0, 0.9], [2.0, 1.45]])
+    assert np.array_equal(straight_through_throats(short, cs.cost, occ >= OCCUPIED, geo, r),
+                          short)
+
+
+def test_one_wall_or_a_wide_gap_is_no_throat():
+    for occ, geo, cs in (_gap_world(wall_only=True), _gap_world(gap_cells=14)):
+        r = cs.config.inflation_radius_m
+        path = np.array([[1.0, 1.5], [3.0, 1.6]])
+        assert np.array_equal(
+            straight_through_throats(path, cs.cost, occ >= OCCUPIED, geo, r), path)

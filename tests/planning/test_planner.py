@@ -746,6 +746,30 @@ def test_a_passage_narrowing_by_the_margin_does_not_block_the_path_through_it():
     assert p.needs_replan(1.0) == 'path_blocked'
 
 
+def test_a_strict_path_goes_straight_through_the_middle_of_a_throat(monkeypatch):
+    # a gap mapped 8 cells (0.40 m) wide, as bench-motion's 0.43 m passage is: the
+    # string-pulled path crossed it obliquely, and a disc crossing at an angle keeps
+    # less from the jambs' corners; through the middle, on the gap's axis, for
+    # PROBE_LEAD_M either side of it
+    from robovac_planning.planner import PROBE_LEAD_M
+    occ = room()
+    occ[:, 39:41] = OCCUPIED
+    occ[26:34, 39:41] = 0                           # y 1.30 .. 1.70
+    for pose, goal in (((1.0, 0.5, 0.0), (3.0, 2.5)), ((1.0, 2.6, 0.0), (3.2, 0.6)),
+                       ((0.5, 1.45, 0.0), (3.5, 1.45))):
+        p, u = ready(occ, pose=pose, goal=goal)
+        assert check_status(u.status) == 'PLANNED' and not p.probing
+        assert_path_clear(p, u.path)
+        straight = crossing(u.path, 2.0 - PROBE_LEAD_M + 0.03, 2.0 + PROBE_LEAD_M - 0.03)
+        assert np.abs(straight[:, 1] - 1.50).max() < 1e-6, pose
+    # the same diagonal without the straightening grazes impassable cells
+    from robovac_planning import planner as planner_module
+    monkeypatch.setattr(planner_module, 'THROAT_SLACK_M', -1.0)    # nothing is a throat
+    p, u = ready(occ, pose=(1.0, 0.5, 0.0), goal=(3.0, 2.5))
+    with pytest.raises(AssertionError):
+        assert_path_clear(p, u.path)
+
+
 def test_probe_crosses_the_closed_gap_straight_when_the_goal_lies_beyond():
     occ = walled()
     p, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5))

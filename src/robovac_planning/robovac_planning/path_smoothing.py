@@ -8,9 +8,11 @@ it touches, both neighbours where it passes exactly through a grid corner), so a
 shortcut never grazes an obstacle the 8-connected search itself would not have let
 the robot cut. A shortcut may also not cross a cell dearer than the dearest cell of
 the stretch it replaces: A* went round an unknown patch or along a wall's soft cost
-for a reason, and pulling the string must not undo that. Finally ``densify`` places
-waypoints at most ``spacing_m`` apart for a controller that advances waypoint by
-waypoint.
+for a reason, and pulling the string must not undo that. ``straight_through_throats``
+then takes the path through a passage not much wider than the robot on the passage's
+axis, through its middle (the string pulled it across obliquely and off the middle).
+Finally ``densify`` places waypoints at most ``spacing_m`` apart for a controller that
+advances waypoint by waypoint.
 """
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ import itertools
 import math
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .config_space import GridGeometry, PlanningConfigError, check_cost_grid
 
@@ -173,3 +176,127 @@ def smooth_path(path, cost_grid, geometry: GridGeometry, spacing_m: float | None
     corners = shortcut(path, cost_grid, respect_cost)
     points = cells_to_points(corners, geometry)
     return points if spacing_m is None else densify(points, spacing_m)
+
+
+def straight_through_throats(points, cost_grid, occupied, geometry: GridGeometry,
+                             radius_m: float, throat_m: float = 0.04,
+                             lead_m: float = 0.2) -> np.ndarray:
+    """The polyline with every throat it threads crossed straight through its middle.
+
+    A throat is a stretch where the path passes closer than ``radius_m + throat_m`` to
+    occupied cells, with occupied cells on both sides no farther apart than twice that
+    (a passage not much wider than the robot). There the path is replaced by three
+    points: ``lead_m`` before the throat's middle on its axis, the middle (halfway
+    between the two jambs, each the mean of its cells within a cell of the nearest), and
+    ``lead_m`` beyond, the axis perpendicular to the line between the jambs; the path
+    is left and rejoined ``2 lead_m`` from the middle, so it turns onto the axis gently.
+    Why: a disc
+    crossing a wall's gap at an angle phi keeps from the jambs' corners only
+    b cos(phi) - a sin(phi) (b the gap's half width, a the wall's half thickness): for
+    the 0.43 m passage of bench-motion 5 cm a side straight, 2 cm at 20 degrees, which
+    is where the string-pulled paths went; and a path the shortcut left off the middle
+    gives away the rest. The new stretch is kept only if every cell it touches (sampled
+    every quarter cell) is passable and no dearer than the dearest cell of the stretch it
+    replaces, as for the shortcut; a throat within ``2 lead_m`` of either end of the
+    path (the robot or the goal in or at it) is left as it is. Points (n, 2) in, points
+    out."""
+    pts = np.asarray(points, dtype=float)
+    cost = check_cost_grid(cost_grid)
+    occ = np.asarray(occupied, dtype=bool)
+    if len(pts) < 2 or not occ.any():
+        return pts
+    res = geometry.resolution
+    iy, ix = np.nonzero(occ)
+    cells = np.column_stack([geometry.origin_x + (ix + 0.5) * res,
+                             geometry.origin_y + (iy + 0.5) * res])
+    tree = cKDTree(cells)
+    dense = densify(pts, res / 2.0)
+    clear = tree.query(dense)[0] - res / 2.0
+    narrow = np.flatnonzero(clear < radius_m + throat_m)
+    splices, last = [], -1
+    for group in np.split(narrow, np.flatnonzero(np.diff(narrow) > 1) + 1):
+        if len(group):
+            splice = _through(dense, group, tree, cells, cost, geometry,
+                              radius_m + throat_m, lead_m)
+            if splice is not None and splice[0] > last:
+                splices.append(splice)
+                last = splice[1]
+    if not splices:
+        return pts
+    out, pos = [], 0
+    for i, j, stretch in splices:
+        out.extend(dense[pos:i])
+        out.extend(stretch)
+        pos = j + 1
+    out.extend(dense[pos:])
+    return _drop_collinear(np.array(out))
+
+
+def _through(dense, group, tree, cells, cost, geometry, reach, lead_m):
+    """One throat of straight_through_throats (``group``: its indices into ``dense``):
+    (i, j, the points replacing dense[i..j]), or None."""
+    res = geometry.resolution
+    k = int(group[len(group) // 2])
+    mid = dense[k]
+    tangent = dense[min(k + 1, len(dense) - 1)] - dense[max(k - 1, 0)]
+    if not np.hypot(*tangent):
+        return None
+    tangent = tangent / np.hypot(*tangent)
+    near = cells[tree.query_ball_point(mid, 2.0 * reach + geometry.resolution)]
+    if not len(near):
+        return None
+    side = (near - mid) @ np.array([-tangent[1], tangent[0]])
+    if not ((side > 0).any() and (side < 0).any()):
+        return None                         # one wall only: not a throat
+    dist = np.hypot(*(near - mid).T)
+    # each jamb: the mean of its cells within a cell of the nearest (a wall two cells
+    # thick would tilt the axis if the nearest cell alone stood for it)
+    faces = []
+    for mask in (side > 0, side < 0):
+        d = dist[mask]
+        faces.append(near[mask][d <= d.min() + 1.01 * res].mean(axis=0))
+    left, right = faces
+    across = left - right
+    if np.hypot(*across) > 2.0 * (reach + res):
+        return None                         # wider than a throat (the faces' cells)
+    centre = (left + right) / 2.0
+    axis = np.array([across[1], -across[0]]) / np.hypot(*across)
+    if axis @ tangent < 0:
+        axis = -axis
+    a, b = centre - lead_m * axis, centre + lead_m * axis
+    to_centre = np.hypot(*(dense - centre).T)
+    index = np.arange(len(dense))
+    # join the path again twice the lead away: a gentle turn onto the axis, not a jog
+    before = np.flatnonzero((to_centre >= 2.0 * lead_m) & (index < group[0]))
+    after = np.flatnonzero((to_centre >= 2.0 * lead_m) & (index > group[-1]))
+    if not len(before) or not len(after):
+        return None                         # the robot or the goal is in the throat
+    i, j = int(before[-1]), int(after[0])
+    replaced = [_cell_cost(cost, geometry, p) for p in dense[i:j + 1]]
+    limit = max((c for c in replaced if math.isfinite(c)), default=math.inf)
+    stretch = np.array([dense[i], a, centre, b, dense[j]])
+    for p in densify(stretch, res / 4.0):
+        c = _cell_cost(cost, geometry, p)
+        if not (math.isfinite(c) and c <= limit):
+            return None
+    return i, j, stretch
+
+
+def _cell_cost(cost, geometry: GridGeometry, p) -> float:
+    iy, ix = geometry.world_to_cell(float(p[0]), float(p[1]))
+    h, w = cost.shape
+    return float(cost[iy, ix]) if 0 <= iy < h and 0 <= ix < w else math.inf
+
+
+def _drop_collinear(pts: np.ndarray, tol_m: float = 1e-4) -> np.ndarray:
+    """The polyline without the points that lie on the segment of their neighbours."""
+    keep = [pts[0]]
+    for p, q in itertools.pairwise(pts[1:]):
+        a = keep[-1]
+        ab, ap = q - a, p - a
+        n = np.hypot(*ab)
+        if n == 0.0 or abs(ab[0] * ap[1] - ab[1] * ap[0]) / n > tol_m or \
+                not 0.0 <= (ap @ ab) / (n * n) <= 1.0:
+            keep.append(p)
+    keep.append(pts[-1])
+    return np.array(keep)

@@ -35,9 +35,11 @@ Planning (``plan``):
    cell (a goal inside a pillar is not moved out through its rim); none:
    ``goal_blocked``. A passable goal cell: the path ends at the goal point itself.
 5. ``astar.plan`` (coarse-to-fine, seed eqs 3.70-3.71), then
-   ``path_smoothing.smooth_path`` (line of sight, never across a dearer cell) and
-   ``densify`` to waypoints at most ``waypoint_spacing_m`` apart, each oriented along
-   the path (the last along the last segment).
+   ``path_smoothing.smooth_path`` (line of sight, never across a dearer cell),
+   ``straight_through_throats`` (a passage within THROAT_SLACK_M of the robot's
+   radius + margin crossed on its axis through its middle, PROBE_LEAD_M either side)
+   and ``densify`` to waypoints at most ``waypoint_spacing_m`` apart, each oriented
+   along the path (the last along the last segment).
 
 Planning again (``needs_replan``), while a plan is being followed: a new map makes a
 cell along the rest of the path impassable ('path_blocked'; the cells the robot is
@@ -145,6 +147,7 @@ from .path_smoothing import (
     segment_cells,
     shortcut,
     smooth_path,
+    straight_through_throats,
 )
 
 IDLE, WAITING, PLANNED, UNREACHABLE, SUCCEEDED = (
@@ -163,7 +166,11 @@ PROBE_CROSSING_TOL_M = 0.15         # a probe path's crossing may grow this much
 TRACK_STEP_M = 0.025                # the robot's own track: a point each this far ...
 TRACK_POINTS = 200                  # ... the last 5 m of it, see GoalPlanner._snap_start
 PROBE_LEAD_M = 0.2                  # a probe path meets its crossing straight for this
-                                    # long, see GoalPlanner._smooth_probe
+                                    # long, see GoalPlanner._smooth_probe; a strict one
+                                    # goes straight through a throat this long either side
+THROAT_SLACK_M = 0.04               # a throat: the path within radius + margin + this of
+                                    # obstacles on both sides (path_smoothing.
+                                    # straight_through_throats)
 
 
 @dataclass(frozen=True)
@@ -675,7 +682,12 @@ class GoalPlanner:
                 points.append(goal)
             else:
                 points[-1] = goal
-        dense = densify(np.array(points, dtype=float), cfg.waypoint_spacing_m)
+        points = np.array(points, dtype=float)
+        if not probe:
+            points = straight_through_throats(points, cspace.cost, cspace.clearance_m <= 0.0,
+                                              geo, cfg.cspace.inflation_radius_m,
+                                              THROAT_SLACK_M, PROBE_LEAD_M)
+        dense = densify(points, cfg.waypoint_spacing_m)
         yaw0 = self.pose[2] if self.pose is not None else 0.0
         poses = _poses(dense, yaw0)
         length = float(np.hypot(*np.diff(dense, axis=0).T).sum()) if len(dense) > 1 else 0.0
@@ -1215,10 +1227,9 @@ def _lead(edge, far, n: int, floor_end, strict: np.ndarray, cost: np.ndarray):
         cell = (round(edge[0] + dy / norm * k), round(edge[1] + dx / norm * k))
         if cell == tuple(edge) or not (0 <= cell[0] < h and 0 <= cell[1] < w):
             continue
-        line = segment_cells(cell, edge)[:-1]
-        if all(math.isfinite(strict[c]) for c in line if 0 <= c[0] < h and 0 <= c[1] < w) \
-                and all(0 <= c[0] < h and 0 <= c[1] < w for c in line) \
-                and line_of_sight(cost, floor_end, cell):
+        floor = all(0 <= c[0] < h and 0 <= c[1] < w and math.isfinite(strict[c])
+                    for c in segment_cells(cell, edge)[:-1])
+        if floor and line_of_sight(cost, floor_end, cell):
             return cell
     return None
 
