@@ -153,6 +153,28 @@ def planner_plan(repeat: int) -> dict:
                            'PLANNED')
 
 
+def _throat_map():
+    """14 x 14 m, a wall across the middle whose one gap is mapped 8 cells (0.40 m)
+    wide, as bench-motion's 0.43 m passage is, crossed obliquely from (-6, -6)."""
+    occ = np.zeros((280, 280), np.int8)
+    occ[:2, :] = occ[-2:, :] = occ[:, :2] = occ[:, -2:] = OCCUPIED
+    occ[:, 139:141] = OCCUPIED
+    occ[150:158, 139:141] = 0
+    return occ, GridGeometry(0.05, -7.0, -7.0)
+
+
+def planner_throat(repeat: int, straighten: bool) -> dict:
+    """The whole plan through that gap, with the throat straightened or not."""
+    from robovac_planning import planner as planner_module
+    keep = planner_module.THROAT_SLACK_M
+    planner_module.THROAT_SLACK_M = keep if straighten else -1.0    # -1: never a throat
+    try:
+        return _planner_answer(repeat, _throat_map(), (-6.0, -6.0), (6.0, 6.0),
+                               PlannerConfig(), 'PLANNED')
+    finally:
+        planner_module.THROAT_SLACK_M = keep
+
+
 def astar_plan_alone(repeat: int) -> dict:
     return _search_alone(repeat, _office_map(), (-6.0, -6.0), (6.0, 6.0), astar_plan)
 
@@ -194,6 +216,8 @@ def main(argv=None) -> int:
          controller_cycle(args.repeat, True, 0.45, 0.0)),
         ('planner_plan', 'GoalPlanner, the whole plan', planner_plan(few),
          'astar.plan alone, same grid', astar_plan_alone(few)),
+        ('planner_throat', 'GoalPlanner, through a 0.40 m gap', planner_throat(few, True),
+         'the same, throat not straightened', planner_throat(few, False)),
         ('planner_no_path', 'GoalPlanner, connectivity labels', planner_no_path(few),
          'A* to exhaustion, same grid', astar_exhaustive(few)),
     ]

@@ -914,6 +914,37 @@ def test_a_robot_looking_at_the_crossing_finishes_the_look_before_a_strict_plan_
     assert 'probe_opened' in p.step(1.5).message
 
 
+def test_a_robot_looking_at_the_crossing_takes_no_detour_round_the_wall():
+    # a 4 x 5 m room, the wall's north end (y 4.5) and the floor round it unknown: the
+    # way round costs 1.95x the probe, which is taken. Looking at the crossing, a map
+    # that shows the way round as floor makes it cheaper than the probe, through cells
+    # that were passable all along, but it is a detour (7 m against the probe's 1.7 m
+    # left): the look goes on
+    occ = room(80, 100)
+    occ[:90, 39:41] = OCCUPIED                      # x 1.95 .. 2.05, y 0 .. 4.5
+    occ[38:98, 2:78] = UNKNOWN                      # y 1.9 .. 4.9 not seen ...
+    occ[38:90, 39:41] = OCCUPIED                    # ... but the wall
+    known = room(80, 100)
+    known[:90, 39:41] = OCCUPIED
+    cfg = PlannerConfig(min_replan_period_s=0.0)
+    p, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5), config=cfg)
+    assert u.status.endswith('probe=1') and p.last_result.detour_cost > 0
+    stop = stop_before_obstacle(u.path, occ)
+    strict, _ = ready(known, pose=(*stop, 0.0), goal=(3.5, 1.5),
+                      config=PlannerConfig(max_probes=0))
+    assert strict.last_result.cost < p.last_result.cost          # cheaper, yet
+    assert strict.last_result.length_m > 3.0                     # a detour
+    p.update_pose(*stop, 0.0, 1.0)
+    p.update_map(known, GEO, 1.5)
+    assert p.step(1.5) is None and p.probing
+    # with probe_commit_m 0 (off) the detour is taken
+    q, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5),
+                 config=PlannerConfig(min_replan_period_s=0.0, probe_commit_m=0.0))
+    q.update_pose(*stop, 0.0, 1.0)
+    q.update_map(known, GEO, 1.5)
+    assert 'probe_opened' in q.step(1.5).message
+
+
 @pytest.mark.parametrize('report', ['BLOCKED goal={}', 'COLLISION goal={} count=1'])
 def test_blocked_on_probe_plans_max_probes_times_ends_unreachable(report):
     occ = walled()

@@ -68,8 +68,9 @@ DESCRIPTIONS = {
     'goal_confirm_m': 'a blocked goal farther than this from the robot is probed, not '
                       'given up (a sonar arc seen from afar smears legs over it)',
     'probe_mark_radius_m': 'occupied cells this near a probe mark are confirmed, not probed again',
-    'probe_commit_m': 'a robot this near a probe crossing finishes looking before a strict '
-                      'plan elsewhere is taken (0: off)',
+    'probe_commit_m': 'a robot this near a probe crossing finishes looking before it takes '
+                      'a strict plan longer than the probe path\'s rest by more than this '
+                      '(0: off)',
     'robot_radius_m': 'robot radius',
     'margin_m': 'clearance added to the radius when inflating',
     'occupied_threshold': 'map value (percent) from which a cell is an obstacle',

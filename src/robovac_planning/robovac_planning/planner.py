@@ -85,11 +85,13 @@ ahead some seconds.
    range.
 2. While probing, every new map is tried with the strict plan first; when it succeeds
    that plan is published at once (``PLANNED ... probe=0``). Not so once the robot is
-   within ``probe_commit_m`` of the crossing's middle and the strict plan goes through
-   cells that opened since the probe farther than that from the robot: the robot is
-   looking at the crossing from close range, and the look ends in a few seconds (the
-   map opens the crossing, or the controller stops the robot: step 3), while the
-   stretch that opened far away was cleared from afar by cones moving along it. In
+   within ``probe_commit_m`` of the crossing's middle and the strict plan goes
+   elsewhere: through cells that were impassable when the probe was planned and lie
+   farther than that from the robot, or longer than the rest of the probe path by more
+   than that. The robot is looking at the crossing from close range, and the look ends
+   in a few seconds (the map opens the crossing, or the controller stops the robot:
+   step 3), while the stretches elsewhere were cleared from afar by cones moving along
+   the wall. In
    bench-motion runs such a switch took the robot from the passage's mouth back to
    walls it had been stopped at, twice in one goal. A new map blocks a probe path only
    where it closes cells away from the planned crossing ('path_blocked').
@@ -211,9 +213,10 @@ class PlannerConfig:
     probe_mark_radius_m: float = 0.15   # looked-at wall: its occupied cells this near a
                                         # probe mark are confirmed (no later probe crosses)
     probe_commit_m: float = 0.6         # a robot this near a probe's crossing finishes
-                                        # looking before a strict plan elsewhere is taken
-                                        # (the 30 deg cone is 0.32 m wide at 0.6 m: it
-                                        # sees through a 0.43 m passage; 0: off)
+                                        # looking before it takes a strict plan longer
+                                        # than the probe's rest by more than this (the
+                                        # 30 deg cone is 0.32 m wide at 0.6 m: it sees
+                                        # through a 0.43 m passage; 0: off)
     cspace: CSpaceConfig = field(default_factory=CSpaceConfig)
 
     def __post_init__(self):
@@ -851,16 +854,15 @@ class GoalPlanner:
         robot looked and the map opened) and costs less than the probe plan (a detour
         dearer than probe_detour_factor times the probe plan made the probe; one between
         the two keeps it: no flapping), unless the robot is within probe_commit_m of the
-        middle of the probe's crossing and the strict plan goes through cells that
-        opened since the probe, farther than probe_commit_m from the robot (the look at
-        the crossing is not done); else None and the probe path stays."""
+        middle of the probe's crossing and the strict plan goes elsewhere (``_elsewhere``:
+        the look at the crossing is not done); else None and the probe path stays."""
         try:
             r, _ = self._search(None, now, allow_probe=False)
         except Unreachable:
             return None
         if r.cost >= self.last_result.cost:
             return None                 # a detour dearer than looking at the wall
-        if self._looking_at_crossing() and self._opens_far_from_robot(r.poses[:, :2]):
+        if self._looking_at_crossing() and self._elsewhere(r):
             return None                 # looking from close range: let the look end
         self._commit(r, [])
         self.probing = False
@@ -881,19 +883,30 @@ class GoalPlanner:
             return False
         return math.dist(crossing.mean(axis=0), self.pose[:2]) <= self.config.probe_commit_m
 
-    def _opens_far_from_robot(self, points: np.ndarray) -> bool:
-        """Does a path (points (n, 2)) pass cells that were impassable when the probe was
-        planned and lie farther than probe_commit_m from the robot (a stretch of wall
-        the map has cleared since, not the one the robot looks at)?"""
+    def _elsewhere(self, r: PlanResult) -> bool:
+        """Does the strict plan ``r`` go elsewhere than through the crossing the robot
+        looks at (or one beside it): through cells that were impassable when the probe
+        was planned and lie farther than probe_commit_m from the robot (a stretch of
+        wall the map has cleared since), or as a detour (``_is_detour``)?"""
         cost, geo = self._probe_strict
-        dense = densify(np.asarray(points, dtype=float), geo.resolution)
+        dense = densify(r.poses[:, :2], geo.resolution)
         cells = np.floor((dense - (geo.origin_x, geo.origin_y)) / geo.resolution).astype(int)
         h, w = cost.shape
         inside = (cells[:, 1] >= 0) & (cells[:, 1] < h) & (cells[:, 0] >= 0) & (cells[:, 0] < w)
         opened = np.zeros(len(dense), dtype=bool)
         opened[inside] = ~np.isfinite(cost[cells[inside, 1], cells[inside, 0]])
         far = np.hypot(*(dense - self.pose[:2]).T) > self.config.probe_commit_m
-        return bool((opened & far).any())
+        return bool((opened & far).any()) or self._is_detour(r)
+
+    def _is_detour(self, r: PlanResult) -> bool:
+        """Is the strict plan ``r`` longer than the rest of the probe path (from the
+        robot on) by more than probe_commit_m: a way round through a stretch elsewhere,
+        not through the crossing the robot looks at (or one beside it)?"""
+        pts = self.path[:, :2]
+        _, i = _distance_to_polyline(pts, self.pose[:2])
+        rest = np.vstack([self.pose[:2], pts[i + 1:]])
+        remaining = float(np.hypot(*np.diff(rest, axis=0).T).sum()) if len(rest) > 1 else 0.0
+        return r.length_m > remaining + self.config.probe_commit_m
 
     def _mark_probe(self, now: float) -> str:
         """The controller held the robot in front of the probe path's believed-occupied
