@@ -180,7 +180,7 @@ def smooth_path(path, cost_grid, geometry: GridGeometry, spacing_m: float | None
 
 def straight_through_throats(points, cost_grid, occupied, geometry: GridGeometry,
                              radius_m: float, throat_m: float = 0.04,
-                             lead_m: float = 0.2) -> np.ndarray:
+                             lead_m: float = 0.2, clearance_m=None) -> np.ndarray:
     """The polyline with every throat it threads crossed straight through its middle.
 
     A throat is a stretch where the path passes closer than ``radius_m + throat_m`` to
@@ -199,18 +199,26 @@ def straight_through_throats(points, cost_grid, occupied, geometry: GridGeometry
     every quarter cell) is passable and no dearer than the dearest cell of the stretch it
     replaces, as for the shortcut; a throat within ``2 lead_m`` of either end of the
     path (the robot or the goal in or at it) is left as it is. Points (n, 2) in, points
-    out."""
+    out. ``clearance_m``, the configuration space's grid of the same name (cell centre to
+    the nearest occupied centre), if given, skips the search where no point of the path
+    can be in a throat: most paths have none."""
     pts = np.asarray(points, dtype=float)
     cost = check_cost_grid(cost_grid)
     occ = np.asarray(occupied, dtype=bool)
     if len(pts) < 2 or not occ.any():
         return pts
     res = geometry.resolution
+    dense = densify(pts, res / 2.0)
+    if clearance_m is not None:
+        # a point lies within res / sqrt(2) of its cell's centre, and clearance is taken
+        # to the occupied cell's face (half a cell nearer than its centre)
+        near = values_at(clearance_m, geometry, dense) - res * (math.sqrt(0.5) + 0.5)
+        if not (near < radius_m + throat_m).any():
+            return pts
     iy, ix = np.nonzero(occ)
     cells = np.column_stack([geometry.origin_x + (ix + 0.5) * res,
                              geometry.origin_y + (iy + 0.5) * res])
     tree = cKDTree(cells)
-    dense = densify(pts, res / 2.0)
     clear = tree.query(dense)[0] - res / 2.0
     narrow = np.flatnonzero(clear < radius_m + throat_m)
     splices, last = [], -1
@@ -272,20 +280,27 @@ def _through(dense, group, tree, cells, cost, geometry, reach, lead_m):
     if not len(before) or not len(after):
         return None                         # the robot or the goal is in the throat
     i, j = int(before[-1]), int(after[0])
-    replaced = [_cell_cost(cost, geometry, p) for p in dense[i:j + 1]]
-    limit = max((c for c in replaced if math.isfinite(c)), default=math.inf)
+    replaced = values_at(cost, geometry, dense[i:j + 1])
+    finite = replaced[np.isfinite(replaced)]
+    limit = finite.max() if len(finite) else math.inf
     stretch = np.array([dense[i], a, centre, b, dense[j]])
-    for p in densify(stretch, res / 4.0):
-        c = _cell_cost(cost, geometry, p)
-        if not (math.isfinite(c) and c <= limit):
-            return None
+    crossed = values_at(cost, geometry, densify(stretch, res / 4.0))
+    if not (np.isfinite(crossed) & (crossed <= limit)).all():
+        return None
     return i, j, stretch
 
 
-def _cell_cost(cost, geometry: GridGeometry, p) -> float:
-    iy, ix = geometry.world_to_cell(float(p[0]), float(p[1]))
-    h, w = cost.shape
-    return float(cost[iy, ix]) if 0 <= iy < h and 0 <= ix < w else math.inf
+def values_at(grid, geometry: GridGeometry, points, outside: float = math.inf) -> np.ndarray:
+    """The grid's value at the cell holding each point ((n, 2), metres); ``outside``
+    for a point outside the grid."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    ix = np.floor((pts[:, 0] - geometry.origin_x) / geometry.resolution).astype(int)
+    iy = np.floor((pts[:, 1] - geometry.origin_y) / geometry.resolution).astype(int)
+    h, w = grid.shape
+    inside = (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
+    out = np.full(len(pts), float(outside))
+    out[inside] = grid[iy[inside], ix[inside]]
+    return out
 
 
 def _drop_collinear(pts: np.ndarray, tol_m: float = 1e-4) -> np.ndarray:

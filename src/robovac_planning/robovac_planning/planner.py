@@ -150,6 +150,7 @@ from .path_smoothing import (
     shortcut,
     smooth_path,
     straight_through_throats,
+    values_at,
 )
 
 IDLE, WAITING, PLANNED, UNREACHABLE, SUCCEEDED = (
@@ -689,7 +690,8 @@ class GoalPlanner:
         if not probe:
             points = straight_through_throats(points, cspace.cost, cspace.clearance_m <= 0.0,
                                               geo, cfg.cspace.inflation_radius_m,
-                                              THROAT_SLACK_M, PROBE_LEAD_M)
+                                              THROAT_SLACK_M, PROBE_LEAD_M,
+                                              cspace.clearance_m)
         dense = densify(points, cfg.waypoint_spacing_m)
         yaw0 = self.pose[2] if self.pose is not None else 0.0
         poses = _poses(dense, yaw0)
@@ -890,11 +892,7 @@ class GoalPlanner:
         wall the map has cleared since), or as a detour (``_is_detour``)?"""
         cost, geo = self._probe_strict
         dense = densify(r.poses[:, :2], geo.resolution)
-        cells = np.floor((dense - (geo.origin_x, geo.origin_y)) / geo.resolution).astype(int)
-        h, w = cost.shape
-        inside = (cells[:, 1] >= 0) & (cells[:, 1] < h) & (cells[:, 0] >= 0) & (cells[:, 0] < w)
-        opened = np.zeros(len(dense), dtype=bool)
-        opened[inside] = ~np.isfinite(cost[cells[inside, 1], cells[inside, 0]])
+        opened = ~np.isfinite(values_at(cost, geo, dense, outside=0.0))   # off it: no
         far = np.hypot(*(dense - self.pose[:2]).T) > self.config.probe_commit_m
         return bool((opened & far).any()) or self._is_detour(r)
 
