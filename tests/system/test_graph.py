@@ -275,6 +275,23 @@ def test_driving_over_a_hole_is_a_fall(tmp_path):
     assert 0.5 < fall['x'] < 1.4
 
 
+def _held_by_a_live_process(name: str) -> bool:
+    """Whether a live process has /dev/shm/<name> open or mapped (Fast DDS holds its
+    shared-memory segments and port locks while its participant lives)."""
+    path = f'/dev/shm/{name}'
+    for proc in Path('/proc').iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            if any(os.readlink(fd) == path for fd in (proc / 'fd').iterdir()):
+                return True
+            if path in (proc / 'maps').read_text():
+                return True
+        except OSError:
+            continue                # gone meanwhile, or not ours to read
+    return False
+
+
 def test_ctrl_c_leaves_nothing_running(tmp_path):
     shm_before = set(os.listdir('/dev/shm'))
     run = BringupRun(tmp_path / 'run', '--program', 'vacuum on; duty 0.3 0.3 600').start()
@@ -291,7 +308,13 @@ def test_ctrl_c_leaves_nothing_running(tmp_path):
              and 'Z' not in Path(f'/proc/{pid}/stat').read_text().split()[2]]
     assert not alive, f'still running after Ctrl-C: {alive}'
     assert not run.child_pids()
-    assert set(os.listdir('/dev/shm')) - shm_before == set()
+    # nothing the graph made is left in shared memory: a new file some live process
+    # holds (another Fast DDS participant on the machine: one appeared as
+    # fastrtps_port7001 during a CI run, although the graph runs on UDPv4 only) is not
+    # the graph's leftover
+    left = {f for f in set(os.listdir('/dev/shm')) - shm_before
+            if not _held_by_a_live_process(f)}
+    assert left == set()
     assert METRIC_KEYS <= set(run.metrics())
 
 
