@@ -215,6 +215,37 @@ def test_follows_an_l_shaped_path_and_reports_the_goal():
     assert cmd.reached and cmd.v == 0.0 and cmd.omega == 0.0
 
 
+def test_a_precise_waypoint_is_stopped_on_and_the_next_leg_faced_before_driving():
+    """The start of a passage's straight approach (crossing.py): the robot slows into it
+    as into a goal, moves on only within goal_tolerance_m of it, and turns on the spot
+    until it faces the next waypoint within line_up_rad before it drives on; without
+    the mark it cuts the corner 10 cm early, onto the next leg at an angle."""
+    path = [(0.5, 0.0), (1.0, 0.0), (1.0, 0.4), (1.0, 0.8)]
+    cuts = {}
+    for precise in ((), (1,)):
+        pc = PositionController()
+        pc.set_path(path, precise)
+        log = simulate(pc, seconds=20.0, stop_when_reached=True)
+        assert log[-1, 6], 'goal not reached'
+        x, y, th, v = log[:, 1], log[:, 2], log[:, 3], log[:, 4]
+        near = np.hypot(x - 1.0, y)
+        cuts[precise] = near.min()
+        if precise:
+            i = int(np.argmin(near))
+            assert near[i] <= CFG.goal_tolerance_m
+            # from there: no forward command until it faces (1.0, 0.4) within line_up_rad
+            after = np.arange(len(log)) > i
+            first = int(np.flatnonzero(after & (v > 1e-6))[0])
+            bearing = math.atan2(0.4 - y[first - 1], 1.0 - x[first - 1])
+            # within line_up_rad, plus what the motors' lag turns on after the command
+            assert abs(wrap_angle(th[first - 1] - bearing)) <= CFG.line_up_rad + 0.05
+            assert log[i:first, 4].max() == 0.0
+            # and it then drives up the leg on it, not beside it
+            leg = y > 0.1
+            assert np.abs(x[leg] - 1.0).max() < 0.03
+    assert cuts[()] > 0.06                     # the plain path cuts the corner
+
+
 def test_controller_interface_and_errors():
     pc = PositionController()
     assert pc.update((0, 0, 0), DT).reached          # no path: nothing to do
@@ -236,3 +267,7 @@ def test_controller_interface_and_errors():
         PidGains(kp=1.0, integral_window_s=0.0)
     with pytest.raises(PlanningConfigError):
         PositionControlConfig(goal_tolerance_m=0.2, waypoint_tolerance_m=0.1)
+    with pytest.raises(PlanningConfigError, match='precise'):
+        pc.set_path([(0.0, 0.0), (1.0, 0.0)], precise=(2,))
+    with pytest.raises(PlanningConfigError):
+        PositionControlConfig(line_up_rad=0.0)

@@ -29,7 +29,12 @@ Additions the seed leaves implicit, each for a reason:
   every waypoint, only before the last; e_theta is the bearing of the current
   waypoint, which advances once the robot is within ``waypoint_tolerance_m``;
 * the goal is reached within ``goal_tolerance_m``: the bearing of a target closer
-  than the tracking error is noise, and chasing it would spin the robot on the spot.
+  than the tracking error is noise, and chasing it would spin the robot on the spot;
+* a waypoint of the path may be *precise* (``set_path(..., precise=...)``): the robot
+  slows into it as into the goal, moves on only within ``goal_tolerance_m`` of it, and
+  then turns on the spot until it faces the next waypoint within ``line_up_rad``
+  before it drives on. The controller makes the start of a passage's straight
+  approach one (crossing.py): the robot enters lined up, not cutting onto the axis.
 """
 from __future__ import annotations
 
@@ -175,6 +180,8 @@ class PositionControlConfig:
     rotate_in_place_rad: float = 0.785  # |e_theta| beyond this: turn on the spot (v = 0);
                                         # below, v scales from 0 there to 1 lined up
                                         # (pi / 2: max(0, cos e_theta), the rule before)
+    line_up_rad: float = 0.05           # past a precise waypoint: turn on the spot until
+                                        # facing the next one this closely
 
     def __post_init__(self):
         r = self.rotate_in_place_rad
@@ -184,7 +191,7 @@ class PositionControlConfig:
             if not isinstance(getattr(self, name), PidGains):
                 raise PlanningConfigError(f'{name} must be PidGains')
         for name in ('speed_limit_m_s', 'taper_m_s', 'max_turn_rate_rad_s', 'wheel_base_m',
-                     'goal_tolerance_m', 'waypoint_tolerance_m'):
+                     'goal_tolerance_m', 'waypoint_tolerance_m', 'line_up_rad'):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
                     or v <= 0:
@@ -220,6 +227,8 @@ class PositionController:
         self._remaining = np.zeros(0)
         self._index = 0
         self._reached = True
+        self._precise = frozenset()
+        self._lining_up = False
 
     @property
     def waypoints(self) -> np.ndarray:
@@ -229,8 +238,14 @@ class PositionController:
     def reached(self) -> bool:
         return self._reached
 
-    def set_path(self, waypoints) -> None:
-        """New path (n, 2); a single point is a goal. Resets both PIDs."""
+    @property
+    def lining_up(self) -> bool:
+        """Turning on the spot past a precise waypoint, not yet facing the next."""
+        return self._lining_up
+
+    def set_path(self, waypoints, precise=()) -> None:
+        """New path (n, 2); a single point is a goal. ``precise``: indices of
+        waypoints to stop on and line up at (module docstring). Resets both PIDs."""
         pts = np.asarray(waypoints, dtype=float)
         if pts.ndim == 1 and pts.shape == (2,):
             pts = pts.reshape(1, 2)
@@ -238,7 +253,17 @@ class PositionController:
             raise PlanningConfigError(f'waypoints must have shape (n, 2), got {pts.shape}')
         if not np.isfinite(pts).all():
             raise PlanningConfigError('waypoints hold NaN or inf')
+        try:
+            marks = frozenset(int(i) for i in precise)
+        except (TypeError, ValueError):
+            raise PlanningConfigError(f'precise must be waypoint indices, got {precise!r}') \
+                from None
+        if any(not 0 <= i < len(pts) for i in marks):
+            raise PlanningConfigError(f'precise indices {sorted(marks)} outside the path of '
+                                      f'{len(pts)} waypoints')
         self._path = pts
+        self._precise = marks
+        self._lining_up = False
         seg = np.hypot(*np.diff(pts, axis=0).T) if len(pts) > 1 else np.zeros(0)
         # path length left after waypoint i
         self._remaining = np.concatenate([np.cumsum(seg[::-1])[::-1], [0.0]])
@@ -257,6 +282,8 @@ class PositionController:
         """Drop the path (the command becomes zero)."""
         self._path = np.zeros((0, 2))
         self._reached = True
+        self._precise = frozenset()
+        self._lining_up = False
 
     def update(self, pose, dt: float) -> ControlCommand:
         """One control step at pose (x, y, theta) after dt seconds. A pose that is not
@@ -272,17 +299,24 @@ class PositionController:
             return ControlCommand(0.0, 0.0, False, self._index)
         last = len(self._path) - 1
         e_r, e_th = polar_error(pose, self._path[self._index])
-        while self._index < last and e_r < c.waypoint_tolerance_m:
+        while self._index < last and e_r < (c.goal_tolerance_m if self._index in self._precise
+                                            else c.waypoint_tolerance_m):
+            self._lining_up = self._lining_up or self._index in self._precise
             self._index += 1
             e_r, e_th = polar_error(pose, self._path[self._index])
             self.heading_pid.reset_derivative()
         if self._index == last and e_r < c.goal_tolerance_m:
             self._reached = True
             return ControlCommand(0.0, 0.0, True, last, e_r, e_th)
-        along = e_r + float(self._remaining[self._index])
+        if self._lining_up and abs(e_th) <= c.line_up_rad:
+            self._lining_up = False
+        # into a precise waypoint as into the goal: the speed tapers off on the way
+        along = e_r + (0.0 if self._index in self._precise else float(self._remaining[self._index]))
         u_v = self.distance_pid.update(along, dt)
         u_w = self.heading_pid.update(e_th, dt)
         omega = max(-c.max_turn_rate_rad_s, min(c.max_turn_rate_rad_s, u_w))
         v = taper(u_v, c.speed_limit_m_s, c.taper_m_s) * alignment(e_th, c.rotate_in_place_rad)
         v = min(v, max(0.0, c.speed_limit_m_s - abs(omega) * c.wheel_base_m / 2.0))
+        if self._lining_up:
+            v = 0.0
         return ControlCommand(v, omega, False, self._index, along, e_th)

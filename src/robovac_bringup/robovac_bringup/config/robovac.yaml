@@ -203,6 +203,8 @@ pid_controller:
       goal_tolerance_m: 0.03
       waypoint_tolerance_m: 0.1
       rotate_in_place_rad: 0.785  # heading error beyond this: turn on the spot (1.5708: cos rule)
+      line_up_rad: 0.05           # past a precise waypoint (a throat's approach): turn on
+                                  # the spot until facing the next this closely
     predict:                      # safety.predict_footprint_collision on the /map
       enabled: true
       horizon_s: 1.0              # the seed: 1 s ahead at 20 Hz
