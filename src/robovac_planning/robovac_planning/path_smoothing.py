@@ -19,10 +19,15 @@ from __future__ import annotations
 import itertools
 import math
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.spatial import cKDTree
 
 from .config_space import GridGeometry, PlanningConfigError, check_cost_grid
+
+THROAT_SLACK_M = 0.04       # a throat: the path within radius + margin + this of obstacles
+                            # on both sides (find_throats; the planner and the controller)
 
 
 def segment_cells(a, b) -> list[tuple[int, int]]:
@@ -178,87 +183,74 @@ def smooth_path(path, cost_grid, geometry: GridGeometry, spacing_m: float | None
     return points if spacing_m is None else densify(points, spacing_m)
 
 
-def straight_through_throats(points, cost_grid, occupied, geometry: GridGeometry,
-                             radius_m: float, throat_m: float = 0.04,
-                             lead_m: float = 0.2, clearance_m=None) -> np.ndarray:
-    """The polyline with every throat it threads crossed straight through its middle.
+@dataclass(frozen=True)
+class Throat:
+    """A passage not much wider than the robot that a path threads: ``centre`` halfway
+    between its two jambs, ``axis`` the unit vector across it (perpendicular to the
+    line between the jambs, pointing the way the path goes), ``half_width_m`` half the
+    gap between the jambs' faces on the map; ``span`` the first and last index of the
+    densified path's points in it (``find_throats``); ``thickness_m`` the jambs' depth
+    along the axis on the map (their cells within a cell of the nearest)."""
 
-    A throat is a stretch where the path passes closer than ``radius_m + throat_m`` to
-    occupied cells, with occupied cells on both sides no farther apart than twice that
-    (a passage not much wider than the robot). There the path is replaced by three
-    points: ``lead_m`` before the throat's middle on its axis, the middle (halfway
-    between the two jambs, each the mean of its cells within a cell of the nearest), and
-    ``lead_m`` beyond, the axis perpendicular to the line between the jambs; the path
-    is left and rejoined ``2 lead_m`` from the middle, so it turns onto the axis gently.
-    Why: a disc
-    crossing a wall's gap at an angle phi keeps from the jambs' corners only
-    b cos(phi) - a sin(phi) (b the gap's half width, a the wall's half thickness): for
-    the 0.43 m passage of bench-motion 5 cm a side straight, 2 cm at 20 degrees, which
-    is where the string-pulled paths went; and a path the shortcut left off the middle
-    gives away the rest. The new stretch is kept only if every cell it touches (sampled
-    every quarter cell) is passable and no dearer than the dearest cell of the stretch it
-    replaces, as for the shortcut; a throat within ``2 lead_m`` of either end of the
-    path (the robot or the goal in or at it) is left as it is. Points (n, 2) in, points
-    out. ``clearance_m``, the configuration space's grid of the same name (cell centre to
-    the nearest occupied centre), if given, skips the search where no point of the path
-    can be in a throat: most paths have none."""
+    centre: tuple
+    axis: tuple
+    half_width_m: float
+    span: tuple
+    thickness_m: float = 0.1
+
+
+def find_throats(points, occupied, geometry: GridGeometry, reach_m: float,
+                 clearance_m=None, spacing_m: float | None = None) -> tuple:
+    """(dense, throats): the polyline densified to half a cell (or ``spacing_m``) and the
+    throats it threads, in path order. A throat is a stretch where the path passes
+    closer than ``reach_m`` to occupied cells with occupied cells on both sides no
+    farther apart than twice that; its jambs are each the mean of the cells within a
+    cell of the nearest (a wall two cells thick would tilt the axis if the nearest
+    cell alone stood for it). ``clearance_m``, the configuration space's grid of that
+    name (cell centre to the nearest occupied centre), if given, skips the search
+    where no point of the path can be in a throat: most paths have none."""
     pts = np.asarray(points, dtype=float)
-    cost = check_cost_grid(cost_grid)
     occ = np.asarray(occupied, dtype=bool)
-    if len(pts) < 2 or not occ.any():
-        return pts
     res = geometry.resolution
-    dense = densify(pts, res / 2.0)
+    dense = densify(pts, res / 2.0 if spacing_m is None else spacing_m) \
+        if len(pts) >= 2 else pts
+    if len(pts) < 2 or not occ.any():
+        return dense, ()
     if clearance_m is not None:
         # a point lies within res / sqrt(2) of its cell's centre, and clearance is taken
         # to the occupied cell's face (half a cell nearer than its centre)
         near = values_at(clearance_m, geometry, dense) - res * (math.sqrt(0.5) + 0.5)
-        if not (near < radius_m + throat_m).any():
-            return pts
+        if not (near < reach_m).any():
+            return dense, ()
     iy, ix = np.nonzero(occ)
     cells = np.column_stack([geometry.origin_x + (ix + 0.5) * res,
                              geometry.origin_y + (iy + 0.5) * res])
     tree = cKDTree(cells)
     clear = tree.query(dense)[0] - res / 2.0
-    narrow = np.flatnonzero(clear < radius_m + throat_m)
-    splices, last = [], -1
+    narrow = np.flatnonzero(clear < reach_m)
+    throats = []
     for group in np.split(narrow, np.flatnonzero(np.diff(narrow) > 1) + 1):
         if len(group):
-            splice = _through(dense, group, tree, cells, cost, geometry,
-                              radius_m + throat_m, lead_m)
-            if splice is not None and splice[0] > last:
-                splices.append(splice)
-                last = splice[1]
-    if not splices:
-        return pts
-    out, pos = [], 0
-    for i, j, stretch in splices:
-        out.extend(dense[pos:i])
-        out.extend(stretch)
-        pos = j + 1
-    out.extend(dense[pos:])
-    return _drop_collinear(np.array(out))
+            throat = _throat(dense, group, tree, cells, res, reach_m)
+            if throat is not None:
+                throats.append(throat)
+    return dense, tuple(throats)
 
 
-def _through(dense, group, tree, cells, cost, geometry, reach, lead_m):
-    """One throat of straight_through_throats (``group``: its indices into ``dense``):
-    (i, j, the points replacing dense[i..j]), or None."""
-    res = geometry.resolution
+def _throat(dense, group, tree, cells, res, reach) -> Throat | None:
     k = int(group[len(group) // 2])
     mid = dense[k]
     tangent = dense[min(k + 1, len(dense) - 1)] - dense[max(k - 1, 0)]
     if not np.hypot(*tangent):
         return None
     tangent = tangent / np.hypot(*tangent)
-    near = cells[tree.query_ball_point(mid, 2.0 * reach + geometry.resolution)]
+    near = cells[tree.query_ball_point(mid, 2.0 * reach + res)]
     if not len(near):
         return None
     side = (near - mid) @ np.array([-tangent[1], tangent[0]])
     if not ((side > 0).any() and (side < 0).any()):
         return None                         # one wall only: not a throat
     dist = np.hypot(*(near - mid).T)
-    # each jamb: the mean of its cells within a cell of the nearest (a wall two cells
-    # thick would tilt the axis if the nearest cell alone stood for it)
     faces = []
     for mask in (side > 0, side < 0):
         d = dist[mask]
@@ -271,12 +263,83 @@ def _through(dense, group, tree, cells, cost, geometry, reach, lead_m):
     axis = np.array([across[1], -across[0]]) / np.hypot(*across)
     if axis @ tangent < 0:
         axis = -axis
+    # the gap between the faces: the nearest cell on each side, across the path, less
+    # the half cell by which each fills itself
+    half = float((side[side > 0].min() - side[side < 0].max() - res) / 2.0)
+    if half <= res:
+        return None                         # no gap: a path across a wall (a probe's)
+    jamb = near[np.abs(np.abs(side) - half - res / 2.0) <= 0.51 * res]
+    deep = (jamb - centre) @ axis
+    thickness = float(deep.max() - deep.min() + res) if len(jamb) else res
+    return Throat(tuple(centre), tuple(axis), half, (int(group[0]), int(group[-1])),
+                  thickness)
+
+
+def straight_through_throats(points, cost_grid, occupied, geometry: GridGeometry,
+                             radius_m: float, throat_m: float = THROAT_SLACK_M,
+                             lead_m=0.2, clearance_m=None) -> np.ndarray:
+    """The polyline with every throat it threads (``find_throats``, within
+    ``radius_m + throat_m``) crossed straight through its middle.
+
+    There the path is replaced by three points: ``lead_m`` before the throat's middle
+    on its axis, the middle, and ``lead_m`` beyond; the path is left and rejoined
+    ``2 lead_m`` from the middle, so it turns onto the axis gently. ``lead_m`` may be a
+    sequence of leads, tried in turn until one fits (the longest first: a longer
+    straight approach is what lets the controller line up and its side sonars see
+    both jambs, see crossing.py). Why: a disc
+    crossing a wall's gap at an angle phi keeps from the jambs' corners only
+    b cos(phi) - a sin(phi) (b the gap's half width, a the wall's half thickness): for
+    the 0.43 m passage of bench-motion 5 cm a side straight, 2 cm at 20 degrees, which
+    is where the string-pulled paths went; and a path the shortcut left off the middle
+    gives away the rest. The new stretch is kept only if every cell it touches (sampled
+    every quarter cell) is passable and no dearer than the dearest cell of the stretch it
+    replaces, as for the shortcut; an end of the path nearer than ``2 lead_m`` to the
+    middle (a replan near the throat) is joined straight to the axis if it lies beyond
+    the lead, and a throat with an end of the path nearer than that (the robot or the
+    goal in or at it) is left as it is. Points (n, 2) in, points out. ``clearance_m``
+    as for ``find_throats``."""
+    pts = np.asarray(points, dtype=float)
+    cost = check_cost_grid(cost_grid)
+    leads = tuple(lead_m) if isinstance(lead_m, (tuple, list)) else (lead_m,)
+    dense, throats = find_throats(pts, occupied, geometry, radius_m + throat_m, clearance_m)
+    splices, last = [], -1
+    for throat in throats:
+        for lead in leads:
+            splice = _splice(dense, throat, cost, geometry, lead)
+            if splice is not None:
+                break
+        if splice is not None and splice[0] > last:
+            splices.append(splice)
+            last = splice[1]
+    if not splices:
+        return pts
+    out, pos = [], 0
+    for i, j, stretch in splices:
+        out.extend(dense[pos:i])
+        out.extend(stretch)
+        pos = j + 1
+    out.extend(dense[pos:])
+    return _drop_collinear(np.array(out))
+
+
+def _splice(dense, throat: Throat, cost, geometry, lead_m):
+    """The stretch of straight_through_throats for one throat: (i, j, the points
+    replacing dense[i..j]), or None where it does not fit."""
+    res = geometry.resolution
+    centre, axis = np.array(throat.centre), np.array(throat.axis)
+    first, last = throat.span
     a, b = centre - lead_m * axis, centre + lead_m * axis
     to_centre = np.hypot(*(dense - centre).T)
     index = np.arange(len(dense))
     # join the path again twice the lead away: a gentle turn onto the axis, not a jog
-    before = np.flatnonzero((to_centre >= 2.0 * lead_m) & (index < group[0]))
-    after = np.flatnonzero((to_centre >= 2.0 * lead_m) & (index > group[-1]))
+    before = np.flatnonzero((to_centre >= 2.0 * lead_m) & (index < first))
+    after = np.flatnonzero((to_centre >= 2.0 * lead_m) & (index > last))
+    # nearer than that, the path's own end, if it lies beyond the lead (a replan
+    # close to the throat still gets the straight approach from its start)
+    if not len(before) and first > 0 and to_centre[0] >= lead_m + res:
+        before = np.array([0])
+    if not len(after) and last < len(dense) - 1 and to_centre[-1] >= lead_m + res:
+        after = np.array([len(dense) - 1])
     if not len(before) or not len(after):
         return None                         # the robot or the goal is in the throat
     i, j = int(before[-1]), int(after[0])

@@ -37,7 +37,7 @@ Planning (``plan``):
 5. ``astar.plan`` (coarse-to-fine, seed eqs 3.70-3.71), then
    ``path_smoothing.smooth_path`` (line of sight, never across a dearer cell),
    ``straight_through_throats`` (a passage within THROAT_SLACK_M of the robot's
-   radius + margin crossed on its axis through its middle, PROBE_LEAD_M either side)
+   radius + margin crossed on its axis through its middle, THROAT_LEADS_M either side)
    and ``densify`` to waypoints at most ``waypoint_spacing_m`` apart, each oriented
    along the path (the last along the last segment).
 
@@ -143,6 +143,7 @@ from .config_space import (
     uncertain,
 )
 from .path_smoothing import (
+    THROAT_SLACK_M,
     cells_to_points,
     densify,
     line_of_sight,
@@ -169,11 +170,11 @@ PROBE_CROSSING_TOL_M = 0.15         # a probe path's crossing may grow this much
 TRACK_STEP_M = 0.025                # the robot's own track: a point each this far ...
 TRACK_POINTS = 200                  # ... the last 5 m of it, see GoalPlanner._snap_start
 PROBE_LEAD_M = 0.2                  # a probe path meets its crossing straight for this
-                                    # long, see GoalPlanner._smooth_probe; a strict one
-                                    # goes straight through a throat this long either side
-THROAT_SLACK_M = 0.04               # a throat: the path within radius + margin + this of
-                                    # obstacles on both sides (path_smoothing.
-                                    # straight_through_throats)
+                                    # long, see GoalPlanner._smooth_probe
+THROAT_LEADS_M = (0.35, PROBE_LEAD_M)   # a strict one goes straight through a throat this
+                                    # long either side, the first that fits: 0.35 m lets
+                                    # the controller stop on the axis and line up where
+                                    # its side sonars see both jambs (crossing.py)
 
 
 @dataclass(frozen=True)
@@ -690,7 +691,7 @@ class GoalPlanner:
         if not probe:
             points = straight_through_throats(points, cspace.cost, cspace.clearance_m <= 0.0,
                                               geo, cfg.cspace.inflation_radius_m,
-                                              THROAT_SLACK_M, PROBE_LEAD_M,
+                                              THROAT_SLACK_M, THROAT_LEADS_M,
                                               cspace.clearance_m)
         dense = densify(points, cfg.waypoint_spacing_m)
         yaw0 = self.pose[2] if self.pose is not None else 0.0
