@@ -31,6 +31,10 @@ from robovac_planning.controller import (
     MotionControllerConfig,
     PredictConfig,
 )
+from jamb_sonar import side_sonar_ranges
+from robovac_planning.crossing import CrossingConfig
+from robovac_planning.path_smoothing import straight_through_throats
+from robovac_planning.safety import SafetyConfig
 
 DT = 0.05
 FLOOR = 0.03
@@ -738,6 +742,88 @@ def test_a_tilt_is_no_impact_but_the_same_drop_without_one_is():
     assert impacts(accel, [0.0] * 40, 0.2) == 1
     # NaN pitch rates count as none
     assert impacts(accel, [math.nan] * 40, 0.2) == 1
+
+
+def gap_map():
+    """4 x 3 m at 5 cm: a wall at x 1.95 .. 2.05 with a 0.40 m gap at y 1.30 .. 1.70 (a
+    0.33 m robot keeps 3.5 cm a side on its axis)."""
+    occ = np.zeros((60, 80), np.int8)
+    occ[:, 39:41] = OCCUPIED
+    occ[26:34, 39:41] = 0
+    return occ, inflate(occ, GridGeometry(0.05, 0.0, 0.0))
+
+
+def jamb_rim(x, y):
+    """The true rim's clearance to the gap world's wall (its two jambs)."""
+    dx = max(1.95 - x, 0.0, x - 2.05)
+    south, north = max(y - 1.30, 0.0), max(1.70 - y, 0.0)
+    return min(math.hypot(dx, south), math.hypot(dx, north)) - RADIUS
+
+
+def cross_the_gap(crossing: CrossingConfig, drift=0.05):
+    """The robot crosses the gap on the planner's straightened path while its estimate
+    is ``drift`` to the left (+y) of the truth; its side sonars see the jambs from the
+    true pose (jamb_sonar: ray cast, nearest echo inside the cone), the centre sonar
+    nothing. Returns the
+    true track (t, x, y, theta) and the controller."""
+    occ, cs = gap_map()
+    path = straight_through_throats(np.array([[0.9, 0.9], [3.0, 2.1]]), cs.cost,
+                                    occ >= OCCUPIED, cs.geometry,
+                                    cs.config.inflation_radius_m, lead_m=(0.35, 0.2))
+    # no echo memory: its points, spread across the middle of each cone, are not where
+    # a jamb's corner at a cone's edge is, and they hold a robot 5 cm off the axis
+    # (test_safety has the memory); this is about steering through the middle
+    ctrl = MotionController(MotionControllerConfig(
+        crossing=crossing, motion=MotionConfig(standstill_every_s=0.0),
+        safety=SafetyConfig(echo_memory_s=0.0)))
+    ctrl.set_map(cs)
+    loop = Loop(ctrl=ctrl, plant=Plant(pose=(0.9, 0.9 - drift, 0.6)))
+    sonars = ctrl.config.safety.sonars
+    track = []
+
+    def feed():
+        p = loop.plant
+        ranges = side_sonar_ranges((p.x, p.y, p.th), sonars)
+        for name in sonars:
+            ctrl.update_sonar(name, ranges.get(name, math.inf), loop.t)
+        for name in ('left', 'right'):
+            ctrl.update_cliff(name, FLOOR, loop.t)
+
+    loop.feed_sensors = feed
+    loop.tick(pose=(0.9, 0.9, 0.6))
+    ctrl.set_path(path)
+    for _ in range(round(40.0 / DT)):
+        p = loop.plant
+        out = loop.tick(pose=(p.x, p.y + drift, p.th))
+        track.append((loop.t, p.x, p.y, p.th))
+        if out.state == REACHED:
+            break
+    return np.array(track), ctrl
+
+
+def test_a_drifted_estimate_crosses_a_narrow_gap_in_its_middle_by_the_jambs():
+    """The estimate 5 cm off laterally, in a gap that leaves 3.5 cm a side: steering the
+    estimate through the map's middle takes the rim onto a jamb; lined up on the axis
+    first and fixed against the jambs the side sonars see, the robot crosses within
+    1.5 cm of the true middle (crossing.py)."""
+    track, ctrl = cross_the_gap(CrossingConfig())
+    assert ctrl.mode == REACHED and ctrl.jambs.fits > 0 and ctrl.approaches == 1
+    inside = (track[:, 1] > 1.9) & (track[:, 1] < 2.1)
+    assert np.abs(track[inside, 2] - 1.5).max() < 0.015
+    assert min(jamb_rim(x, y) for _, x, y, _ in track) > 0.02
+    # it stopped by the line-up point, 0.35 m out, and entered straight
+    x, y = track[:, 1], track[:, 2]
+    stopped = np.flatnonzero((np.abs(x - 1.65) < 0.03) & (np.abs(y - 1.45) < 0.03)
+                             & (np.hypot(*np.gradient(track[:, 1:3], axis=0).T) < 1e-4))
+    assert len(stopped)
+    assert np.abs(np.remainder(track[inside, 3] + math.pi, math.tau) - math.pi).max() < 0.1
+    # and slow from there: the side sonars see each corner several times
+    x = track[:, 1]
+    assert np.diff(x)[(x[1:] > 1.7) & (x[1:] < 1.85)].max() <= 0.125 * DT
+    # without the crossing behaviour the same drift takes the rim onto the jamb
+    plain, ctrl = cross_the_gap(CrossingConfig(enabled=False))
+    assert ctrl.approaches == 0
+    assert min(jamb_rim(x, y) for _, x, y, _ in plain) < 0.0
 
 
 def test_held_in_front_of_a_closed_gap_it_looks_both_ways_then_carries_on():

@@ -2,7 +2,9 @@
 wheel duties, composing the cores of section 3.2.3-3.2.4 in the order of the motion
 contract:
 
-    pose -> PositionController (eqs 3.64-3.69) -> or a fresh external /cmd_vel
+    pose (near a throat: its lateral drift against the jambs taken out, crossing.py)
+         -> PositionController (eqs 3.64-3.69; lined up on a throat's axis, slow
+            along its approach) -> or a fresh external /cmd_vel
          -> predictive footprint check (eqs 3.15-3.17 run forward on the map)
          -> SafetyLayer (sonar, cliff, silence, NaN, the echo memory; held by
             the memory with the remembered face beside it, a turn away from it)
@@ -60,8 +62,9 @@ from dataclasses import dataclass, field
 
 from .collision_detector import CollisionDetector, CollisionDetectorConfig
 from .config_space import ConfigurationSpace, PlanningConfigError
+from .crossing import CrossingConfig, JambFix, axis_frame, line_up
 from .motor_control import MotorControlConfig, MotorController
-from .path_smoothing import densify
+from .path_smoothing import THROAT_SLACK_M, densify, find_throats
 from .pid import PositionControlConfig, PositionController
 from .safety import SafetyConfig, SafetyLayer, clearance_at, predict_footprint_collision
 
@@ -235,12 +238,13 @@ class MotionControllerConfig:
     motor: MotorControlConfig = field(default_factory=MotorControlConfig)
     collision: CollisionDetectorConfig = field(default_factory=CollisionDetectorConfig)
     impact: ImpactConfig = field(default_factory=ImpactConfig)
+    crossing: CrossingConfig = field(default_factory=CrossingConfig)
 
     def __post_init__(self):
         for name, cls in (('motion', MotionConfig), ('position', PositionControlConfig),
                           ('predict', PredictConfig), ('safety', SafetyConfig),
                           ('motor', MotorControlConfig), ('collision', CollisionDetectorConfig),
-                          ('impact', ImpactConfig)):
+                          ('impact', ImpactConfig), ('crossing', CrossingConfig)):
             if not isinstance(getattr(self, name), cls):
                 raise PlanningConfigError(f'{name} must be a {cls.__name__}')
         if self.motion.backoff_speed_m_s > self.safety.max_reverse_m_s:
@@ -497,6 +501,7 @@ class MotionController:
         self.last_output: CycleOutput | None = None
         self._last_now = None
         self._pose = None
+        self._raw_pose = None               # the estimate as received (self._pose: corrected)
         self._had_pose = False
         self._external = None               # (v, omega, receipt stamp)
         self._sent = (0.0, 0.0)             # last command sent to the motor controller
@@ -518,6 +523,10 @@ class MotionController:
         self._retreat = None                # (start time, start pose or None)
         self._retreated = False             # ... already, on this plan
         self.retreats = 0
+        sonars = config.safety.sonars
+        self.jambs = JambFix(config.crossing, sonars.get('left'), sonars.get('right')) \
+            if 'left' in sonars and 'right' in sonars else None
+        self.approaches = 0                 # throat approaches lined up on, for diagnostics
 
     # --- inputs ---------------------------------------------------------------------------
     def set_path(self, waypoints) -> None:
@@ -572,6 +581,8 @@ class MotionController:
 
     def update_sonar(self, name: str, range_m: float, stamp_s: float) -> None:
         self.safety.update_sonar(name, range_m, stamp_s)
+        if self.jambs is not None and self.config.crossing.enabled:
+            self.jambs.add_range(name, _as_float(range_m), _as_float(stamp_s), self._raw_pose)
 
     def update_cliff(self, name: str, range_m: float, stamp_s: float) -> None:
         self.safety.update_cliff(name, range_m, stamp_s)
@@ -609,8 +620,14 @@ class MotionController:
             age = now - _as_float(pose_stamp_s)
             pose_ok = math.isfinite(age) and age <= m.pose_timeout_s
         if pose_ok:
-            self._pose, self._had_pose = pose, True
+            self._raw_pose = pose
             self.safety.update_pose(*pose, now if pose_stamp_s is None else _as_float(pose_stamp_s))
+            if self.jambs is not None and self.config.crossing.enabled:
+                # near a throat, steer and check the map with the estimate's drift
+                # relative to the jambs taken out (crossing.py); the safety layer's echo
+                # memory keeps the estimate's own frame
+                pose = self.jambs.corrected(pose)
+            self._pose, self._had_pose = pose, True
 
         # collision detection on last cycle's command (what the measured speeds answer),
         # before anything else: it decides this cycle's mode
@@ -642,7 +659,7 @@ class MotionController:
                     self.mode = REACHED
                     self._reset_motion_state()
                 else:
-                    request, source = (c.v, c.omega), 'pid'
+                    request, source = (self._through_throat(pose, c.v), c.omega), 'pid'
                     self._last_request = request
             else:
                 source = 'pid'
@@ -1034,12 +1051,52 @@ class MotionController:
         return (-m.backoff_speed_m_s, 0.0), 'retreat'
 
     def _start_following(self, pts) -> None:
-        self.position.set_path(pts)
+        pts, precise = self._approach(pts)
+        self.position.set_path(pts, precise)
         self._path_points = densify(pts, PATH_SAMPLE_M).tolist()   # once per plan
         self._path_clearance = None         # measured on the next map in hand
         self.mode = FOLLOWING
         self.fail_reason = ''
         self._reset_motion_state()
+
+    def _approach(self, pts) -> tuple:
+        """(path, precise indices): the plan with the waypoint to stop and line up on
+        before the first throat it threads (crossing.line_up), as the position
+        controller's precise index; the plan as it is and () if there is none or no
+        map. Also tells the jamb fix which throat is next."""
+        c = self.config.crossing
+        if self.cspace is None or self.jambs is None or not c.enabled or len(pts) < 2:
+            if self.jambs is not None:
+                self.jambs.set_throat(None)
+            return pts, ()
+        cs = self.cspace
+        reach = cs.config.robot_radius_m + cs.config.margin_m + THROAT_SLACK_M
+        _, throats = find_throats(pts, cs.clearance_m <= 0.0, cs.geometry, reach,
+                                  cs.clearance_m)
+        throat = throats[0] if throats else None
+        self.jambs.set_throat(throat)
+        if throat is None:
+            return pts, ()
+        pose = self._raw_pose if self._raw_pose is not None else None
+        lined = line_up(pts, throat, pose, c, self.config.position.line_up_rad)
+        if lined is None:
+            return pts, ()
+        self.approaches += 1
+        new, index = lined
+        return [tuple(map(float, p)) for p in new], (index,)
+
+    def _through_throat(self, pose, v: float) -> float:
+        """The PID's forward speed, capped at crossing.approach_speed_m_s on the way
+        from the line-up point to the throat the plan threads, where the side sonars
+        range its jambs' corners (crossing.py)."""
+        c = self.config.crossing
+        t = self.jambs.throat if self.jambs is not None and c.enabled else None
+        if t is None or v <= c.approach_speed_m_s:
+            return v
+        along, across, _ = axis_frame(t, *pose)
+        if -c.approach_max_m <= along <= -c.min_depth_m and abs(across) <= c.max_lateral_m:
+            return c.approach_speed_m_s
+        return v
 
     def _fail(self, reason: str) -> None:
         self.mode, self.fail_reason = FAILED, reason
@@ -1124,4 +1181,8 @@ class MotionController:
             'standstill_pauses': self.pauses,
             'looks': self.looks,
             'drop_retreats': self.retreats,
+            'throat_approaches': self.approaches,
+            'jamb_fits': self.jambs.fits if self.jambs is not None else 0,
+            'jamb_fix_m': round(self.jambs.fix(self._raw_pose), 4)
+            if self.jambs is not None else 0.0,
         }

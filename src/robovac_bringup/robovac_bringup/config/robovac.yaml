@@ -263,6 +263,22 @@ pid_controller:
       pitch_time_constant_s: 2.0  # a tilt (sill, rug edge) is no deceleration: g sin of
                                   # the pitch change (gyro y, forgotten this fast) is removed
       rocking_rate_rad_s: 0.2     # samples pitching faster stay out of the running level
+    crossing:                     # crossing.CrossingConfig: a passage not much wider
+      enabled: true               # than the robot: line up on its axis, then take the
+                                  # estimate's drift against the jambs out (the side sonars)
+      approach_min_m: 0.15        # the line-up point: a path vertex on the axis this far ...
+      approach_max_m: 0.45        # ... to this far before the middle
+      axis_tolerance_m: 0.02
+      approach_speed_m_s: 0.12    # from there into the throat at most this fast
+      max_heading_rad: 0.25       # ranges taken only facing along the axis this closely ...
+      min_depth_m: 0.12           # ... and at least this far before the middle
+      window_readings: 24         # the corners are fitted to the last this many ranges ...
+      min_readings: 5             # ... of which this many must be the corners' ...
+      max_rms_m: 0.01             # ... fitting them this well (the HC-SR04: ~3 mm)
+      max_fix_m: 0.08             # larger: no drift, ignored
+      before_m: 0.6               # applied from this far before the middle ...
+      after_m: 0.35               # ... to this far beyond it
+      max_lateral_m: 0.15         # ... within this of the axis
     map:                          # /map -> configuration space for the predictive check
       occupied_threshold: 65
       free_threshold: 25

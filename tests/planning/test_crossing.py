@@ -1,0 +1,206 @@
+"""crossing.py, the controller's part of a narrow crossing: the jambs' corners fitted
+to the side sonars' ranges, the line-up vertex of a straightened path, and the fix
+that takes the estimate's lateral drift out near the throat."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from robovac_planning.config_space import OCCUPIED, GridGeometry, PlanningConfigError, inflate
+from robovac_planning.crossing import (
+    CrossingConfig,
+    JambFix,
+    axis_frame,
+    corner_fix,
+    line_up,
+)
+from robovac_planning.path_smoothing import Throat, find_throats, straight_through_throats
+from jamb_sonar import side_sonar_ranges
+from robovac_planning.safety import SafetyConfig
+
+SONARS = SafetyConfig().sonars
+LEFT, RIGHT = SONARS['left'], SONARS['right']
+
+
+def approach(true_start, drift, steps=21, step_m=0.02, heading=0.0):
+    """Readings (name, range, estimate pose) driving +x from true_start, the estimate
+    ``drift`` (m, +y) off the truth."""
+    x, y = true_start
+    readings = []
+    for k in range(steps):
+        truth = (x + k * step_m, y, heading)
+        est = (truth[0], truth[1] + drift, heading)
+        for name, r in side_sonar_ranges(truth, SONARS).items():
+            readings.append((name, r, est))
+    return readings
+
+
+THROAT = Throat((2.0, 1.5), (1.0, 0.0), 0.20, (0, 0))
+
+
+@pytest.mark.parametrize('drift', [-0.06, -0.03, 0.0, 0.02, 0.05])
+@pytest.mark.parametrize('heading', [-0.05, 0.0, 0.05])
+def test_corner_fix_finds_the_estimates_lateral_drift(drift, heading):
+    """A straight approach from 0.5 m out: the left sonar sees the left jamb's corner
+    over part of it, the right sonar the right one's over another; the fit puts the
+    corners where the ranges say, which is the drift's size off the map's."""
+    readings = approach((1.45, 1.50 - drift), drift, heading=heading)
+    fit = corner_fix(readings, THROAT, SONARS)
+    assert fit is not None
+    face, across, used, rms = fit
+    assert across == pytest.approx(drift, abs=2e-3)
+    assert face == pytest.approx(-0.05, abs=2e-3)
+    assert used >= 5 and rms < 1e-3
+
+
+def test_corner_fix_needs_both_jambs_and_drops_stray_echoes():
+    readings = approach((1.45, 1.46), 0.04)
+    only_left = [r for r in readings if r[0] == 'left']
+    assert corner_fix(only_left, THROAT, SONARS) is None
+    assert corner_fix([], THROAT, SONARS) is None
+    # two stray echoes (a person's leg, crosstalk) among the corners' ranges
+    stray = list(readings)
+    finite = [k for k, r in enumerate(stray) if math.isfinite(r[1])]
+    for k in finite[2:4]:
+        stray[k] = (stray[k][0], stray[k][1] - 0.06, stray[k][2])
+    fit = corner_fix(stray, THROAT, SONARS)
+    assert fit is not None and fit[1] == pytest.approx(0.04, abs=3e-3)
+
+
+def _gap_world():
+    """A 4 x 3 m map at 5 cm: a wall at x 1.95 .. 2.05 with a 0.40 m gap at y 1.30 .. 1.70."""
+    occ = np.zeros((60, 80), dtype=np.int8)
+    occ[:, 39:41] = OCCUPIED
+    occ[26:34, 39:41] = 0
+    geo = GridGeometry(0.05, 0.0, 0.0)
+    return occ, geo, inflate(occ, geo)
+
+
+def straightened(path):
+    occ, geo, cs = _gap_world()
+    return straight_through_throats(np.array(path), cs.cost, occ >= OCCUPIED, geo,
+                                    cs.config.inflation_radius_m, lead_m=(0.35, 0.2)), cs
+
+
+def first_throat(path, cs):
+    _, throats = find_throats(path, cs.clearance_m <= 0.0, cs.geometry,
+                              cs.config.inflation_radius_m + 0.04, cs.clearance_m)
+    return throats[0] if throats else None
+
+
+LINE_UP_RAD = 0.05
+
+
+def lined_up(path, throat, pose):
+    return line_up(path, throat, pose, CrossingConfig(), LINE_UP_RAD)
+
+
+def test_the_straightened_path_has_a_line_up_vertex_on_the_axis():
+    path, cs = straightened([[1.0, 0.9], [3.0, 2.1]])
+    throat = first_throat(path, cs)
+    assert throat.centre == pytest.approx((2.0, 1.5), abs=1e-9)
+    assert throat.axis == pytest.approx((1.0, 0.0), abs=1e-9)
+    assert throat.half_width_m == pytest.approx(0.20, abs=1e-9)
+    assert throat.thickness_m == pytest.approx(0.10, abs=1e-9)
+    new, i = lined_up(path, throat, (1.0, 0.9, 0.5))
+    assert np.array_equal(new[:i + 1], path[:3]) and tuple(new[i]) == pytest.approx((1.65, 1.5))
+    # on along the axis to the middle every 0.1 m, then the plan's own way on
+    assert new[i:i + 5] == pytest.approx(np.array([[1.65 + 0.1 * k, 1.5] for k in range(4)]
+                                                  + [[2.0, 1.5]]))
+    assert np.array_equal(new[i + 5:], path[3:])
+    # a replan 0.54 m out, off the axis, is joined straight to the same vertex
+    near, _ = straightened([[1.5, 1.3], [3.0, 2.1]])
+    assert tuple(near[1]) == pytest.approx((1.65, 1.5), abs=0.01)
+    assert lined_up(near, first_throat(near, cs), (1.5, 1.3, 0.9))[1] == 1
+    # the way back has its own, on the other side
+    back, _ = straightened([[3.0, 2.1], [1.0, 0.9]])
+    t_back = first_throat(back, cs)
+    assert t_back.axis == pytest.approx((-1.0, 0.0), abs=1e-9)
+    new, i = lined_up(back, t_back, (3.0, 2.1, 3.5))
+    assert tuple(new[i]) == pytest.approx((2.35, 1.5))
+
+
+def test_a_robot_past_the_vertex_lines_up_just_ahead_of_itself():
+    """A replan made 0.26 m before the middle, 4 cm beside the axis (the path's axis run
+    starts behind the robot): the path is cut to a line-up point 3 cm ahead, on the
+    axis, and runs on along it."""
+    path, cs = straightened([[1.0, 0.9], [3.0, 2.1]])
+    throat = first_throat(path, cs)
+    pose = (1.74, 1.46, 0.3)
+    new, i = lined_up(np.vstack([[1.74, 1.46], path[2:]]), throat, pose)
+    assert i == 1 and tuple(new[1]) == pytest.approx((1.77, 1.5))
+    assert tuple(new[0]) == (1.74, 1.46)
+    assert np.all(np.diff(new[1:, 0]) > 0)          # on along the axis, nothing behind
+    # on the axis and facing along it already: nothing to do; too near: nothing either
+    assert lined_up(np.vstack([[1.74, 1.5], path[2:]]), throat, (1.74, 1.5, 0.01)) is None
+    assert lined_up(np.vstack([[1.88, 1.46], path[2:]]), throat, (1.88, 1.46, 0.3)) is None
+
+
+def test_no_line_up_vertex_without_a_straight_approach():
+    _, cs = straightened([[1.0, 0.9], [3.0, 2.1]])
+    oblique = np.array([[1.0, 0.9], [3.0, 2.1]])      # as the string pulled it
+    throat = first_throat(oblique, cs)
+    assert throat is not None and lined_up(oblique, throat, (1.0, 0.9, 0.5)) is None
+    # a start already in the throat: nothing left to line up on
+    near = np.array([[1.9, 1.5], [2.35, 1.5], [3.0, 2.1]])
+    assert lined_up(near, first_throat(near, cs), (1.9, 1.5, 0.0)) is None
+    # far beside the axis (a robot coming along the wall): not cut short
+    path, _ = straightened([[1.0, 0.9], [3.0, 2.1]])
+    assert lined_up(np.vstack([[1.72, 1.2], path[2:]]), throat, (1.72, 1.2, 1.5)) is None
+
+
+def test_the_fix_takes_the_estimates_lateral_drift_out_near_the_throat():
+    fix = JambFix(CrossingConfig(), LEFT, RIGHT)
+    fix.set_throat(THROAT)
+    assert fix.fix((1.70, 1.55, 0.0)) == 0.0            # nothing measured yet
+    for name, r, est in approach((1.45, 1.45), 0.05):
+        fix.add_range(name, r, 0.0, est)
+    assert fix.fits > 0
+    assert fix.fix((1.70, 1.55, 0.0)) == pytest.approx(0.05, abs=2e-3)
+    corrected = fix.corrected((1.72, 1.55, 0.0))
+    assert corrected == pytest.approx((1.72, 1.50, 0.0), abs=2e-3)
+    # not applied away from the throat, nor far across it
+    assert fix.fix((1.2, 1.55, 0.0)) == 0.0 and fix.fix((2.5, 1.55, 0.0)) == 0.0
+    assert fix.fix((1.7, 1.75, 0.0)) == 0.0
+    # a replan with the same throat keeps the measurement; another throat drops it, and
+    # so does leaving the throat's surroundings
+    kept = JambFix(CrossingConfig(), LEFT, RIGHT)
+    kept.set_throat(THROAT)
+    for name, r, est in approach((1.45, 1.45), 0.05):
+        kept.add_range(name, r, 0.0, est)
+    assert kept.corrected((1.2, 1.55, 0.0)) == (1.2, 1.55, 0.0)
+    assert kept.fix((1.70, 1.55, 0.0)) == 0.0
+    fix.set_throat(Throat((2.01, 1.5), (1.0, 0.01), 0.19, (3, 5)))
+    assert fix.fix((1.70, 1.55, 0.0)) != 0.0
+    fix.set_throat(Throat((2.0, 3.5), (1.0, 0.0), 0.20, (0, 0)))
+    assert fix.fix((1.70, 3.55, 0.0)) == 0.0
+
+
+def test_the_fix_takes_ranges_only_on_a_straight_approach():
+    for kwargs in ({'heading': 0.4}, {}):               # facing away; or ...
+        fix = JambFix(CrossingConfig(), LEFT, RIGHT)
+        fix.set_throat(THROAT)
+        readings = approach((1.45, 1.45), 0.05, **kwargs)
+        if not kwargs:                                  # ... inside the throat already
+            readings = [(n, r, (p[0] + 0.45, p[1], p[2])) for n, r, p in readings]
+        for name, r, est in readings:
+            fix.add_range(name, r, 0.0, est)
+        assert fix.fits == 0 and fix.fix((1.7, 1.5, 0.0)) == 0.0
+    # a drift beyond max_fix_m is no drift: the fit refuses it
+    fix = JambFix(CrossingConfig(), LEFT, RIGHT)
+    fix.set_throat(THROAT)
+    for name, r, est in approach((1.45, 1.38), 0.12):
+        fix.add_range(name, r, 0.0, est)
+    assert fix.fix((1.7, 1.5, 0.0)) == 0.0
+
+
+def test_axis_frame_and_config_checks():
+    along, across, psi = axis_frame(THROAT, 1.7, 1.55, 0.1)
+    assert (along, across, psi) == pytest.approx((-0.3, 0.05, 0.1))
+    back = Throat((2.0, 1.5), (-1.0, 0.0), 0.2, (0, 0))
+    assert axis_frame(back, 2.3, 1.55, math.pi) == pytest.approx((-0.3, -0.05, 0.0))
+    for bad in ({'approach_min_m': 0.5}, {'min_readings': 30}, {'window_readings': 0},
+                {'max_fix_m': -1.0}, {'enabled': 1}, {'max_rms_m': math.nan}):
+        with pytest.raises(PlanningConfigError):
+            CrossingConfig(**bad)
