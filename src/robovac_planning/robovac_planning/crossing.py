@@ -26,14 +26,15 @@ controller then does two things there:
    lateral error relative to the passage, out of the pose the controller steers and
    checks the map with while near the throat.
 
-   Replayed on the 20 recorded bench-motion runs of motion_passages with the true
-   passage (``benchmarks/jamb_fix.py``): 23 of their 40 crossings had a fit by
+   Replayed on the 24 recorded bench-motion runs of motion_passages with the true
+   passage (``benchmarks/jamb_fix.py``): 33 of their 50 crossings had a fit by
    0.12-0.2 m before the middle, and where one applied it was within 2 cm of the
-   estimate's true lateral error for 91 % of the readings (1 cm: 70 %; mean 0.78 cm,
-   against 1.80 cm uncorrected). Given the gap's true half width (0.215 m; the map's
-   5 cm cells make it 0.20) the fit is within 2 cm for 98 %, 0.51 cm on average: the
-   half width is fitted too, held near the map's. Open loop: most of those runs came
-   in at an angle, before the line-up existed.
+   estimate's true lateral error for 92 % of the readings (1 cm: 73 %; mean 0.73 cm,
+   against 1.65 cm uncorrected). Given the gap's true half width (0.215 m; the map's
+   5 cm cells make it 0.20) the fit is within 2 cm for 98 %, 0.49 cm on average: the
+   half width is fitted too, held near the map's. Open loop: 14 of those runs came
+   in at an angle, before the line-up existed; in the run of this code all four
+   crossings had a fit (within 2 cm for 99 %, mean 0.43 cm against 2.01 cm).
 
 Pure numpy: no rclpy. The sonar mounts are ``safety.SonarMount``.
 """
