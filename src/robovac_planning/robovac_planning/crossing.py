@@ -33,8 +33,9 @@ controller then does two things there:
    against 1.65 cm uncorrected). Given the gap's true half width (0.215 m; the map's
    5 cm cells make it 0.20) the fit is within 2 cm for 98 %, 0.49 cm on average: the
    half width is fitted too, held near the map's. Open loop: 14 of those runs came
-   in at an angle, before the line-up existed; in the run of this code all four
-   crossings had a fit (within 2 cm for 99 %, mean 0.43 cm against 2.01 cm).
+   in at an angle, before the line-up existed; replayed, the first bench run of this
+   code had a fit within 2 cm for 99 % of the readings (mean 0.43 cm against
+   2.01 cm), and live three of its four crossings were fitted.
 
 Pure numpy: no rclpy. The sonar mounts are ``safety.SonarMount``.
 """
