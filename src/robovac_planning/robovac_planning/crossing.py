@@ -57,8 +57,8 @@ class CrossingConfig:
     ranges (module docstring)."""
 
     enabled: bool = True
-    approach_min_m: float = 0.15        # the approach vertex: this far before the middle
-    approach_max_m: float = 0.45        # ... at most this far
+    approach_min_m: float = 0.15        # the line-up point: at least this far before the middle
+    approach_max_m: float = 0.45        # ... and at most this far (line_up)
     axis_tolerance_m: float = 0.02      # ... on the axis, as the path up to the middle
     approach_speed_m_s: float = 0.12    # from there into the throat at most this fast: the
                                         # side sonars (each ~3 ranges/s) get the corners
