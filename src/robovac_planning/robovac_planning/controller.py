@@ -523,9 +523,9 @@ class MotionController:
         self._retreat = None                # (start time, start pose or None)
         self._retreated = False             # ... already, on this plan
         self.retreats = 0
-        sonars = config.safety.sonars
-        self.jambs = JambFix(config.crossing, sonars.get('left'), sonars.get('right')) \
-            if 'left' in sonars and 'right' in sonars else None
+        sonars = config.safety.sonars       # the crossing's jamb fix (None: off)
+        self.jambs = JambFix(config.crossing, sonars['left'], sonars['right']) \
+            if config.crossing.enabled and {'left', 'right'} <= set(sonars) else None
         self.approaches = 0                 # throat approaches lined up on, for diagnostics
 
     # --- inputs ---------------------------------------------------------------------------
@@ -581,7 +581,7 @@ class MotionController:
 
     def update_sonar(self, name: str, range_m: float, stamp_s: float) -> None:
         self.safety.update_sonar(name, range_m, stamp_s)
-        if self.jambs is not None and self.config.crossing.enabled:
+        if self.jambs is not None:
             self.jambs.add_range(name, _as_float(range_m), _as_float(stamp_s), self._raw_pose)
 
     def update_cliff(self, name: str, range_m: float, stamp_s: float) -> None:
@@ -622,7 +622,7 @@ class MotionController:
         if pose_ok:
             self._raw_pose = pose
             self.safety.update_pose(*pose, now if pose_stamp_s is None else _as_float(pose_stamp_s))
-            if self.jambs is not None and self.config.crossing.enabled:
+            if self.jambs is not None:
                 # near a throat, steer and check the map with the estimate's drift
                 # relative to the jambs taken out (crossing.py); the safety layer's echo
                 # memory keeps the estimate's own frame
@@ -1064,21 +1064,21 @@ class MotionController:
         before the first throat it threads (crossing.line_up), as the position
         controller's precise index; the plan as it is and () if there is none or no
         map. Also tells the jamb fix which throat is next."""
-        c = self.config.crossing
-        if self.cspace is None or self.jambs is None or not c.enabled or len(pts) < 2:
-            if self.jambs is not None:
-                self.jambs.set_throat(None)
+        if self.jambs is None:
+            return pts, ()
+        if self.cspace is None or len(pts) < 2:
+            self.jambs.set_throat(None)
             return pts, ()
         cs = self.cspace
-        reach = cs.config.robot_radius_m + cs.config.margin_m + THROAT_SLACK_M
+        reach = cs.config.inflation_radius_m + THROAT_SLACK_M
         _, throats = find_throats(pts, cs.clearance_m <= 0.0, cs.geometry, reach,
                                   cs.clearance_m)
         throat = throats[0] if throats else None
         self.jambs.set_throat(throat)
         if throat is None:
             return pts, ()
-        pose = self._raw_pose if self._raw_pose is not None else None
-        lined = line_up(pts, throat, pose, c, self.config.position.line_up_rad)
+        lined = line_up(pts, throat, self._raw_pose, self.config.crossing,
+                        self.config.position.line_up_rad)
         if lined is None:
             return pts, ()
         self.approaches += 1
@@ -1090,7 +1090,7 @@ class MotionController:
         from the line-up point to the throat the plan threads, where the side sonars
         range its jambs' corners (crossing.py)."""
         c = self.config.crossing
-        t = self.jambs.throat if self.jambs is not None and c.enabled else None
+        t = self.jambs.throat if self.jambs is not None else None
         if t is None or v <= c.approach_speed_m_s:
             return v
         along, across, _ = axis_frame(t, *pose)

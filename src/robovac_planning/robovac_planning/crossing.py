@@ -401,20 +401,20 @@ class JambFix:
         t = self.throat
         if t is None or pose is None or self._fix is None:
             return 0.0
-        along, across, _ = axis_frame(t, *pose)
-        if not self._near(along, across):
-            return 0.0
-        return float(self._fix)
+        return float(self._fix) if self._near(*axis_frame(t, *pose)[:2]) else 0.0
 
     def corrected(self, pose):
         """The pose with the fix taken out (the same pose when there is none). A robot
         that has left the throat's surroundings forgets the ranges and the fix: the
         estimate drifts on, and the next approach measures afresh."""
         t = self.throat
-        if t is not None and pose is not None and not self._near(*axis_frame(t, *pose)[:2]):
+        if t is None or pose is None:
+            return pose
+        if not self._near(*axis_frame(t, *pose)[:2]):
             self._readings.clear()
             self._fix = self._last_fit = None
-        e = self.fix(pose)
+            return pose
+        e = 0.0 if self._fix is None else self._fix
         if e == 0.0:
             return pose
         ux, uy = self.throat.axis

@@ -200,8 +200,8 @@ class Throat:
 
 
 def find_throats(points, occupied, geometry: GridGeometry, reach_m: float,
-                 clearance_m=None, spacing_m: float | None = None) -> tuple:
-    """(dense, throats): the polyline densified to half a cell (or ``spacing_m``) and the
+                 clearance_m=None) -> tuple:
+    """(dense, throats): the polyline densified to half a cell and the
     throats it threads, in path order. A throat is a stretch where the path passes
     closer than ``reach_m`` to occupied cells with occupied cells on both sides no
     farther apart than twice that; its jambs are each the mean of the cells within a
@@ -212,8 +212,7 @@ def find_throats(points, occupied, geometry: GridGeometry, reach_m: float,
     pts = np.asarray(points, dtype=float)
     occ = np.asarray(occupied, dtype=bool)
     res = geometry.resolution
-    dense = densify(pts, res / 2.0 if spacing_m is None else spacing_m) \
-        if len(pts) >= 2 else pts
+    dense = densify(pts, res / 2.0) if len(pts) >= 2 else pts
     if len(pts) < 2 or not occ.any():
         return dense, ()
     if clearance_m is not None:

@@ -238,11 +238,6 @@ class PositionController:
     def reached(self) -> bool:
         return self._reached
 
-    @property
-    def lining_up(self) -> bool:
-        """Turning on the spot past a precise waypoint, not yet facing the next."""
-        return self._lining_up
-
     def set_path(self, waypoints, precise=()) -> None:
         """New path (n, 2); a single point is a goal. ``precise``: indices of
         waypoints to stop on and line up at (module docstring). Resets both PIDs."""
