@@ -11,8 +11,8 @@
    bag in bag-time order through ``OccupancyMapper``, each reading placed at the UKF's
    pose interpolated at its stamp (as the node does, ``PoseSync``), for every model in
    ``MODELS``: 'raw' is eqs 3.47-3.51 as the seed writes
-   them (no consensus, a missing echo clears out to max range), 'improved' the
-   defaults. 'improved_gt_pose' is the improved model on ground-truth poses
+   them (no consensus, a missing echo clears out to max range), 'no_grazing' the
+   defaults without the grazing-wall rule, 'improved' the defaults. 'improved_gt_pose' is the improved model on ground-truth poses
    (interpolated at each reading's stamp), to see how much of the error is the pose's.
    Each map is scored against the world with ``map_metrics`` (2 cm raster): IoU of
    free and occupied, free IoU, mapped vs true free area. The live occupancy_grid
@@ -74,7 +74,8 @@ WORLDS = {
 SEEDS = (0, 1, 2)
 MODELS = {
     'raw': SonarModelConfig(consensus=False, shadow_prob=0.0, no_echo_weight=1.0,
-                            no_echo_range_m=4.0),
+                            no_echo_range_m=4.0, grazing_free_weight=1.0),
+    'no_grazing': SonarModelConfig(grazing_free_weight=1.0),    # the defaults before 2026-12
     'improved': SonarModelConfig(),
 }
 GT_MODEL = 'improved'                    # the model also replayed on ground-truth poses

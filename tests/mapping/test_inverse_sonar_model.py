@@ -12,7 +12,8 @@ from robovac_mapping.inverse_sonar_model import SonarInverseModel, SonarModelCon
 # p_HIGH = 0.8, p_LOW = 0.3, p0 = 0.5, d1 = 0.1, d2 = 0.2, d3 = 0.4, sigma = 0.1.
 HAND = SonarModelConfig(l_occ=math.log(0.8 / 0.2), l_free=math.log(0.3 / 0.7),
                         d1_m=0.1, d2_m=0.2, d3_m=0.4, angle_sigma_rad=0.1,
-                        no_echo_range_m=1.0, no_echo_weight=0.5, consensus=False, shadow_prob=0.0)
+                        no_echo_range_m=1.0, no_echo_weight=0.5, consensus=False, shadow_prob=0.0,
+                        grazing_free_weight=1.0)
 
 
 def logit(p):
@@ -32,6 +33,9 @@ def cell_at(pose, r, phi):
     ('d1_m', 0.3), ('d3_m', 0.05), ('l_occ', -0.1), ('l_free', 0.2), ('l_occ', math.nan),
     ('prior_prob', 1.0), ('angle_sigma_rad', -0.1), ('no_echo_weight', 1.5),
     ('no_echo_range_m', 5.0), ('min_range_m', 4.0), ('consensus', 1),
+    ('grazing_angle_rad', 0.0), ('grazing_angle_rad', 1.4), ('mirror_angle_rad', 1.6),
+    ('grazing_free_weight', 1.5),
+    ('grazing_free_weight', -0.1), ('grazing_window_m', 0.0), ('grazing_window_m', math.nan),
 ])
 def test_config_rejects_bad_values_naming_them(field, value):
     with pytest.raises(MappingError, match=field.split('_')[0]):
@@ -252,3 +256,73 @@ def test_a_long_multipath_reading_clears_nothing_behind_a_known_wall():
     assert np.allclose(shadowed[xs < 0.95], plain[xs < 0.95])   # in front: unchanged
     echo = np.abs(xs - 2.5) < 0.03                         # occupied evidence still lands
     assert np.all(shadowed[echo] > l0)
+
+
+# ----------------------------------------------------------------------------- grazing walls
+
+def _window(x0, x1, y0, y1, res=0.05):
+    """Cell centres of a grid window as log_odds_grid passes them: rows along y."""
+    xs = np.arange(x0, x1 + 1e-9, res)
+    ys = np.arange(y0, y1 + 1e-9, res)
+    out = np.empty((ys.size, xs.size, 2))
+    out[..., 0], out[..., 1] = xs[None, :], ys[:, None]
+    return out
+
+
+def _increments(config, cells, pose, z, prob):
+    return SonarInverseModel(config).increments(cells, pose, z, prob)
+
+
+ON, OFF = SonarModelConfig(shadow_prob=0.0), SonarModelConfig(shadow_prob=0.0,
+                                                               grazing_free_weight=1.0)
+
+
+def test_a_believed_wall_met_at_a_grazing_angle_keeps_its_belief():
+    """A wall beside the sonar's axis meets every ray of the cone beyond 75 degrees of
+    its normal: a sonar sliding along it hears nothing from it, so a long echo from
+    ahead does not show the wall is absent, and its free evidence there is dropped.
+    Between 60 and 74.5 degrees it is scaled by grazing_free_weight. The floor between
+    the sonar and the wall clears as before."""
+    cells = _window(0.0, 3.0, -0.5, 0.5)
+    wall = np.abs(cells[..., 1] - 0.3) < 0.03                  # y = 0.3, along the axis
+    prob = np.where(wall, 0.6, 0.5)
+    pose, z = (0.0, 0.0, 0.0), 2.6
+    on, off = (_increments(c, cells, pose, z, prob) for c in (ON, OFF))
+    in_cone = wall & (off < 0.0)
+    assert in_cone.sum() >= 10                                   # the cone clears the wall
+    # ... all of it beyond 75 degrees of incidence (a mirror): nothing is left
+    assert np.all(on[in_cone] == 0.0)
+    # between 60 and 74.5 degrees, a tenth: a sonar looking 70 degrees off the wall
+    pose = (0.0, 0.0, math.radians(20.0))
+    on, off = (_increments(c, cells, pose, z, prob) for c in (ON, OFF))
+    cos_incidence = np.abs(np.sin(np.arctan2(cells[..., 1], cells[..., 0])))
+    band = wall & (off < 0.0) & (cos_incidence < math.cos(ON.grazing_angle_rad)) \
+        & (cos_incidence > math.cos(ON.mirror_angle_rad) + 0.01)
+    assert band.sum() >= 3
+    assert np.allclose(on[band], ON.grazing_free_weight * off[band])
+    floor = ~wall
+    assert np.array_equal(on[floor], off[floor])
+
+
+def test_a_believed_wall_facing_the_sonar_clears_as_before():
+    """The same wall across the axis (a passage the map closed, looked through head-on):
+    the rays meet it within 15 degrees of its normal, so an echo from beyond it shows
+    the gap, and its free evidence is eqs 3.47-3.51's."""
+    cells = _window(0.0, 3.0, -0.5, 0.5)
+    wall = np.abs(cells[..., 0] - 1.0) < 0.03                  # x = 1, across the axis
+    prob = np.where(wall, 0.6, 0.5)
+    pose, z = (0.0, 0.0, 0.0), 2.6
+    on, off = (_increments(c, cells, pose, z, prob) for c in (ON, OFF))
+    assert np.any(wall & (off < 0.0))
+    assert np.array_equal(on, off)
+
+
+def test_a_believed_pillar_is_no_line_and_clears_as_before():
+    """A round blob of belief has no direction to be grazed along."""
+    cells = _window(0.0, 3.0, -0.5, 0.5)
+    blob = np.hypot(cells[..., 0] - 1.5, cells[..., 1] - 0.25) < 0.08
+    prob = np.where(blob, 0.6, 0.5)
+    pose, z = (0.0, 0.0, 0.0), 2.6
+    on, off = (_increments(c, cells, pose, z, prob) for c in (ON, OFF))
+    assert np.any(blob & (off < 0.0))
+    assert np.array_equal(on, off)

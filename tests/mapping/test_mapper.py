@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from robovac_mapping.errors import MappingError
+from robovac_mapping.inverse_sonar_model import SonarModelConfig
 from robovac_mapping.log_odds_grid import OCCUPIED, UNKNOWN
 from robovac_mapping.mapper import MapperConfig, OccupancyMapper, compose
 
@@ -141,12 +142,34 @@ def test_a_still_sonar_looking_along_a_wall_does_not_erase_it():
     occ = kept.occupancy()
     assert all(_at(kept, occ, x, y) == OCCUPIED for x, y in wall)
     assert kept.counts['sonar_repeats'] - repeats == 199
-    # each reading counted in full (the plain eq 3.46): the wall is gone
-    plain = OccupancyMapper(MapperConfig(repeat_range_m=0.0))
+    # each reading counted in full (the plain eq 3.46) and the grazing rule off: the
+    # wall is gone
+    plain = OccupancyMapper(MapperConfig(repeat_range_m=0.0,
+                                         sonar=SonarModelConfig(grazing_free_weight=1.0)))
     _wall_along_x(plain)
     _still_beside_the_wall(plain, 200)
     occ = plain.occupancy()
     assert sum(_at(plain, occ, x, y) == OCCUPIED for x, y in wall) <= len(wall) // 2
+
+
+def test_a_sonar_driving_past_a_wall_does_not_open_holes_in_it():
+    """Driving 0.2 m beside a wall heard once from near (below the shadow test's 0.9),
+    a sonar looking along it gets the far wall's echo at every 2 cm (each a new
+    reading): the cone meets the wall beyond 75 degrees of its normal, where it
+    mirrors the pulse, so the grazing rule keeps it; without the rule the pass clears
+    every cell the cone slides over."""
+    wall = [(x, 0.0) for x in np.arange(1.2, 2.55, 0.1)]
+
+    def drive_past(m):
+        _wall_along_x(m, readings=1)
+        for x in np.arange(0.0, 1.0, 0.02):
+            m.on_sonar('center', 3.0 - x, (float(x), -0.2, 0.0))
+        occ = m.occupancy()
+        return sum(_at(m, occ, x, y) == OCCUPIED for x, y in wall)
+
+    assert drive_past(OccupancyMapper()) == len(wall)
+    assert drive_past(OccupancyMapper(MapperConfig(
+        sonar=SonarModelConfig(grazing_free_weight=1.0)))) == 0
 
 
 def test_a_still_sonar_still_opens_a_gap_and_a_moving_one_is_no_repeat():

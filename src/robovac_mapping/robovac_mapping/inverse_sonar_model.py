@@ -45,6 +45,20 @@ each cell receives in the update of eq 3.46 (log_odds_grid.py applies it).
   The free part of the reading is left as eqs 3.47-3.51 give it. In the synthetic
   4 m room of tests/mapping/test_synthetic_room.py the raw model leaves ~1150
   phantom obstacle cells on the floor, consensus none, both finding the walls.
+* Grazing walls: a smooth wall met by the ray beyond ~60 degrees of incidence mirrors
+  the pulse away, so a cone sliding along a wall (the robot driving beside it) sees
+  through the wall's stretch inside the cone, and eqs 3.47-3.51 clear it: in
+  bench-motion a 0.1 m wall beside the path opened 0.35 m holes from one pass, and the
+  planner routed through them. Where the map already holds a cell occupied (p > 0.5),
+  an echo from near put that there (log_odds_grid's confirmation: far arcs are wide,
+  their phantoms must stay clearable), and its occupied neighbours within
+  ``grazing_window_m`` line up (the second moments of their belief: a wall, not a
+  corner or a pillar), the reading's free evidence on it is scaled by
+  ``grazing_free_weight`` when the ray from the sonar meets that line beyond
+  ``grazing_angle_rad`` of its normal (an echo is rare there) and dropped beyond
+  ``mirror_angle_rad`` (none comes back: a long drive beside a wall would otherwise
+  wear it away a tenth at a time). Rays that face the wall, such as those
+  looking through a passage, clear it as before; floor cells (p <= 0.5) are untouched.
 
 Pure numpy: no ROS. Poses are the sonar's (x, y, yaw) in the odom frame.
 """
@@ -52,14 +66,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 from scipy.ndimage import minimum_filter1d
 from scipy.special import expit, logit
 
 from robovac_mapping.errors import MappingError
 
 _P_EPS = 1e-9          # keeps the odds of a cell finite
+_LINE_MIN = 0.5        # (l1 - l2) / (l1 + l2) of the belief's second moments: a line
 
 
 @dataclass(frozen=True)
@@ -90,6 +107,12 @@ class SonarModelConfig:
     #                                  occupied (0: off): a long multipath echo has
     #                                  passed a wall the map knows, it did not see past it
     shadow_bin_rad: float = 0.02     # bearing bins of the shadow test
+    grazing_angle_rad: float = 1.05  # a wall the ray meets beyond this incidence (60 deg)
+    #                                  echoes rarely: its free evidence is ...
+    grazing_free_weight: float = 0.1  # ... scaled by this on cells the map holds
+    #                                  occupied and lined up as a wall (1: off) ...
+    mirror_angle_rad: float = 1.30   # ... and dropped beyond this (74.5 deg: a mirror)
+    grazing_window_m: float = 0.15   # radius of the neighbourhood a wall's line is read from
 
     def __post_init__(self):
         for name in ('fov_rad', 'max_range_m', 'd1_m', 'd2_m', 'd3_m', 'angle_sigma_rad'):
@@ -125,6 +148,16 @@ class SonarModelConfig:
         if not (math.isfinite(self.shadow_bin_rad) and 0.0 < self.shadow_bin_rad < self.fov_rad):
             raise MappingError(f'shadow_bin_rad must be in (0, fov_rad), got '
                                f'{self.shadow_bin_rad}')
+        if not (math.isfinite(self.grazing_angle_rad) and math.isfinite(self.mirror_angle_rad)
+                and 0.0 < self.grazing_angle_rad <= self.mirror_angle_rad <= math.pi / 2):
+            raise MappingError(f'need 0 < grazing_angle_rad <= mirror_angle_rad <= pi/2, got '
+                               f'{self.grazing_angle_rad}, {self.mirror_angle_rad}')
+        if not 0.0 <= self.grazing_free_weight <= 1.0:
+            raise MappingError(f'grazing_free_weight must be in [0, 1] (1: off), got '
+                               f'{self.grazing_free_weight}')
+        if not (math.isfinite(self.grazing_window_m) and self.grazing_window_m > 0.0):
+            raise MappingError(f'grazing_window_m must be finite and > 0, got '
+                               f'{self.grazing_window_m}')
         if not isinstance(self.consensus, bool):
             raise MappingError(f'consensus must be a bool, got {self.consensus!r}')
 
@@ -202,14 +235,16 @@ class SonarInverseModel:
     # ------------------------------------------------------------------ eq 3.51 per cell
 
     def increments(self, cell_centres_xy, sensor_pose, z: float,
-                   occupancy_prob=None) -> np.ndarray:
+                   occupancy_prob=None, heard=None) -> np.ndarray:
         """h(m_i, x_t, z_t) of eq 3.51 for each cell centre (array (..., 2), odom frame).
 
         Returns log-odds of shape (...); cells the reading says nothing about get the
         prior's log-odds l0, so eq 3.46's h - l0 leaves them unchanged. With
         ``consensus`` on and ``occupancy_prob`` (the map's p at the same cells) given,
         the arc's occupied evidence is shared out by belief (module docstring);
-        otherwise this is exactly eqs 3.47-3.51.
+        otherwise this is exactly eqs 3.47-3.51. ``heard`` (bool, the cells' shape): the
+        cells an echo from near has put occupied evidence on, the only ones the grazing
+        rule keeps (None: every cell the map holds occupied).
         """
         centres = np.asarray(cell_centres_xy, dtype=float)
         if centres.shape[-1:] != (2,):
@@ -232,6 +267,8 @@ class SonarInverseModel:
             raise MappingError(f'occupancy_prob has shape {prob.shape}, the cells {h.shape}')
         if self.config.shadow_prob > 0.0:
             h = self._shadow(h, prob, r, phi, z)
+        if self.config.grazing_free_weight < 1.0:
+            h = self._grazing(h, prob, centres, x, y, heard)
         if self.config.consensus and self.classify(z)[0]:
             h = self._consensus(h, prob)
         return h
@@ -258,6 +295,39 @@ class SonarInverseModel:
             behind &= h < self.l0       # the echo may have come past the walls: keep its arc
         out = h.copy()
         out[behind] = self.l0
+        return out
+
+    def _grazing(self, h, prob, centres, x, y, heard=None):
+        """Free evidence on believed-occupied cells lined up as a wall that the ray meets
+        beyond grazing_angle_rad of its normal, scaled by grazing_free_weight (module
+        docstring). Needs the cells as a grid window (rows along y, columns along x)."""
+        c = self.config
+        walls = (h < self.l0) & (prob > 0.5)
+        if heard is not None:
+            walls &= np.asarray(heard, dtype=bool)
+        if centres.ndim != 3 or min(centres.shape[:2]) < 2 or not np.any(walls):
+            return h
+        resolution = float(centres[0, 1, 0] - centres[0, 0, 0])
+        n = max(1, int(round(c.grazing_window_m / resolution)))
+        belief = np.pad(np.clip(prob - 0.5, 0.0, None), n)
+        patches = sliding_window_view(belief, (2 * n + 1, 2 * n + 1))[walls]
+        kxx, kxy, kyy = _moment_kernels(n)
+        mxx, mxy, myy = (np.einsum('kij,ij->k', patches, k) for k in (kxx, kxy, kyy))
+        spread = np.hypot(mxx - myy, 2.0 * mxy)
+        total = mxx + myy
+        lined_up = spread >= _LINE_MIN * np.maximum(total, 1e-12)
+        along = 0.5 * np.arctan2(2.0 * mxy, mxx - myy)      # the line's direction
+        rows, cols = np.nonzero(walls)
+        ray = np.arctan2(centres[rows, cols, 1] - y, centres[rows, cols, 0] - x)
+        incidence_cos = np.abs(np.sin(ray - along))         # ray against the line's normal
+        grazing = lined_up & (incidence_cos < math.cos(c.grazing_angle_rad))
+        if not np.any(grazing):
+            return h
+        weight = np.where(incidence_cos[grazing] < math.cos(c.mirror_angle_rad), 0.0,
+                          c.grazing_free_weight)
+        out = h.copy()
+        rows, cols = rows[grazing], cols[grazing]
+        out[rows, cols] = self.l0 + weight * (h[rows, cols] - self.l0)
         return out
 
     def _consensus(self, h: np.ndarray, prob: np.ndarray) -> np.ndarray:
@@ -292,6 +362,15 @@ class SonarInverseModel:
         xs = [x] + [x + reach * math.cos(a) for a in angles]
         ys = [y] + [y + reach * math.sin(a) for a in angles]
         return min(xs), min(ys), max(xs), max(ys)
+
+
+@lru_cache(maxsize=8)
+def _moment_kernels(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """dx^2, dx dy, dy^2 (cells) over a disc of radius n: weights of the second moments
+    of the occupied belief around a cell (rows are y, columns x)."""
+    dy, dx = np.mgrid[-n:n + 1, -n:n + 1].astype(float)
+    disc = dx ** 2 + dy ** 2 <= n * n
+    return dx * dx * disc, dx * dy * disc, dy * dy * disc
 
 
 def as_pose(pose, name: str = 'sensor_pose') -> tuple[float, float, float]:

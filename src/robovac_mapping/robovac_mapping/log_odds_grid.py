@@ -233,9 +233,11 @@ class LogOddsGrid:
         self.ensure_contains(*box)
         rows, cols = self._window(box)
         window = self._l[rows, cols]                       # a view: updated in place
-        uses_map = model.config.consensus or model.config.shadow_prob > 0.0
+        uses_map = (model.config.consensus or model.config.shadow_prob > 0.0
+                    or model.config.grazing_free_weight < 1.0)
         prob = expit(window) if uses_map else None
-        inc = model.increments(self._centres(rows, cols), sensor_pose, z, prob) - self.l0
+        inc = model.increments(self._centres(rows, cols), sensor_pose, z, prob,
+                               heard=self._confirmed[rows, cols]) - self.l0
         if weight != 1.0:
             inc *= weight
         inc[self._drop[rows, cols]] = 0.0                  # drops are sticky

@@ -107,6 +107,10 @@ occupancy_grid:
       consensus: true             # false (with shadow_prob 0): the raw eq 3.47 model
       shadow_prob: 0.9            # no free evidence behind cells this sure to be occupied
       shadow_bin_rad: 0.02
+      grazing_angle_rad: 1.05     # a wall met beyond 60 deg of its normal echoes rarely:
+      grazing_free_weight: 0.1    # ... free evidence on a believed wall scaled so (1: off)
+      mirror_angle_rad: 1.30      # ... and none beyond 74.5 deg (a mirror)
+      grazing_window_m: 0.15      # neighbourhood a wall's line is read from
     mapper:
       drop_threshold_m: 0.06      # cliff reading beyond this (floor at 0.03) is a drop
       cliff_confirm_readings: 2

@@ -1,0 +1,95 @@
+"""How much of motion_passages' inner wall the mapper holds free, with and without the
+sonar model's grazing-wall rule, on recorded runs.
+
+    .venv/bin/python benchmarks/wall_holes.py RUN_FOLDER [...]
+
+RUN_FOLDERs are bench-motion's motion_passages runs (bag/, ground_truth.csv). Each
+run's readings are replayed through the mapper at the UKF's poses (``mapping.replay``,
+as the occupancy_grid node fuses them) twice: with the defaults and with
+``grazing_free_weight=1`` (the rule off). Every 5 s of sim time from 10 s on, the cells
+under points of the inner wall (x = 2.975 and 3.025, every 5 cm of y outside the
+passage and 3 cm clear of its jambs) are read: a cell the map holds free (log-odds below
+-0.4, p < 0.4) is a hole the planner may route through. So are the cells of the
+passage itself (y 1.25-1.55), which should be free. Prints per run and in total the
+mean count per snapshot of each.
+
+The points are true positions moved into the odom frame by the first ground-truth
+pose, so a map shifted by the estimate's drift shows some wall cells free in both
+settings: compare the two columns, not either with zero. Reads ground truth: a tool
+for the bench, not for the stack.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+from lockstep_runs import read_ground_truth
+from mapping import read_events, replay
+from robovac_mapping.inverse_sonar_model import SonarModelConfig
+from robovac_sim.evaluation import to_frame
+
+SETTINGS = {'grazing rule': SonarModelConfig(),
+            'rule off': SonarModelConfig(grazing_free_weight=1.0)}
+FREE_BELOW = -0.4               # log-odds: p < 0.4
+PERIOD_S, FIRST_S = 5.0, 10.0
+WALL_XS = (2.975, 3.025)
+PASSAGE_Y = (1.20, 1.63)
+WALL = [(x, y) for x in WALL_XS for y in np.arange(0.05, 3.96, 0.05)
+        if not PASSAGE_Y[0] - 0.03 < y < PASSAGE_Y[1] + 0.03]
+PASSAGE = [(x, y) for x in WALL_XS for y in np.arange(1.25, 1.56, 0.05)]
+
+
+def free_counts(folder: Path, config: SonarModelConfig) -> tuple[float, float, int]:
+    """Mean wall and passage cells held free per snapshot, and the snapshots."""
+    origin = tuple(read_ground_truth(folder)[0, 1:4])
+    points = {name: np.array([to_frame(x, y, origin) for x, y in pts])
+              for name, pts in (('wall', WALL), ('passage', PASSAGE))}
+    totals = {'wall': 0, 'passage': 0}
+    state = {'next': FIRST_S, 'snapshots': 0}
+
+    def observe(kind, t, name, value, pose, mapper):
+        if t is None or not math.isfinite(t) or t < state['next']:
+            return
+        state['next'] += PERIOD_S
+        state['snapshots'] += 1
+        grid = mapper.grid
+        log_odds, observed = grid.log_odds, grid.observed
+        for key, xy in points.items():
+            ix, iy = grid.world_to_cell(xy[:, 0], xy[:, 1])
+            ix, iy = np.asarray(ix, dtype=int), np.asarray(iy, dtype=int)
+            inside = (iy >= 0) & (iy < log_odds.shape[0]) & (ix >= 0) & (ix < log_odds.shape[1])
+            cells = (iy[inside], ix[inside])
+            totals[key] += int(np.sum(observed[cells] & (log_odds[cells] < FREE_BELOW)))
+
+    replay(read_events(folder / 'bag'), config, observe=observe)
+    n = max(1, state['snapshots'])
+    return totals['wall'] / n, totals['passage'] / n, state['snapshots']
+
+
+def main(argv) -> int:
+    folders = [Path(a) for a in argv]
+    if not folders:
+        print(__doc__, file=sys.stderr)
+        return 2
+    sums = {label: np.zeros(3) for label in SETTINGS}
+    print(f'{"run":44} ' + ' | '.join(f'{label + ": wall, passage free":>34}'
+                                      for label in SETTINGS))
+    for folder in folders:
+        cols = []
+        for label, config in SETTINGS.items():
+            wall, passage, n = free_counts(folder, config)
+            sums[label] += (wall * n, passage * n, n)
+            cols.append(f'{wall:8.1f} {passage:8.1f}')
+        name = f'{folder.parents[4].name}/{folder.name}' if len(folder.parents) > 4 else str(folder)
+        print(f'{name:44} ' + ' | '.join(f'{c:>34}' for c in cols), flush=True)
+    for label, (wall, passage, n) in sums.items():
+        n = max(1.0, n)
+        print(f'{label}: {wall / n:.1f} wall cells and {passage / n:.1f} of the passage\'s '
+              f'{len(PASSAGE)} cells held free per snapshot, {int(n)} snapshots')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main(sys.argv[1:]))
