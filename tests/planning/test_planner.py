@@ -479,6 +479,39 @@ def test_a_goal_not_reached_in_max_goal_time_s_times_out():
     assert p.step(1e6) is None and p.state == PLANNED
 
 
+def test_a_goal_s_time_budget_grows_with_its_distance_up_to_max_goal_time_s():
+    """goal_time_base_s + goal_time_per_m_s per metre from the robot when the goal was
+    set: a goal 1 m away (inside furniture, say) is given up after 30 + 30 s, one 3 m
+    away after the 120 s cap, not 120 s."""
+    near, u = ready(pose=(2.5, 1.5, 0.0), goal=(3.5, 1.5))
+    assert check_status(u.status) == 'PLANNED' and near.goal_time_budget() == 60.0
+    near.update_pose(2.6, 1.5, 0.0, 59.0)           # the budget stays that of the start
+    assert near.step(59.0) is None and near.goal_time_budget() == 60.0
+    u = near.step(60.5)
+    assert u.status == 'UNREACHABLE goal=3.500,1.500 reason=timeout'
+    assert u.warning and '60 s (1.00 m away' in u.message
+    far, _ = ready(pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5))          # 30 + 90 > 120: capped
+    assert far.goal_time_budget() == 120.0
+    assert far.step(119.0) is None and far.state == PLANNED
+    assert far.step(120.5).status.endswith('reason=timeout')
+    # the pose comes after the goal: the distance is measured from the first pose
+    late = GoalPlanner(PlannerConfig(goal_time_per_m_s=10.0))
+    late.update_map(room(), GEO, 0.0)
+    late.set_goal(3.5, 1.5, 0.0)
+    assert late.goal_time_budget() is None
+    assert check_status(late.step(0.0).status) == 'WAITING'
+    late.update_pose(1.5, 1.5, 0.0, 0.5)
+    assert check_status(late.step(0.5).status) == 'PLANNED'
+    assert late.goal_time_budget() == 50.0
+
+
+@pytest.mark.parametrize('name', ['goal_time_base_s', 'goal_time_per_m_s'])
+def test_time_budget_parameters_must_be_finite_and_not_negative(name):
+    for bad in (-1.0, math.inf, math.nan):
+        with pytest.raises(PlanningConfigError, match=name):
+            PlannerConfig(**{name: bad})
+
+
 def test_collisions_are_bounded():
     p, _ = ready(goal=(3.5, 1.5), config=PlannerConfig(max_collisions=2,
                                                        min_replan_period_s=0.0))

@@ -56,7 +56,11 @@ DESCRIPTIONS = {
     'min_replan_period_s': 'sim s between two replans at least',
     'max_replans': 'replans per goal, then UNREACHABLE reason=retries',
     'max_collisions': 'contacts per goal, then UNREACHABLE reason=collisions',
-    'max_goal_time_s': 'sim s per goal, then UNREACHABLE reason=timeout (0: no limit)',
+    'max_goal_time_s': 'sim s per goal at most, then UNREACHABLE reason=timeout (0: no limit)',
+    'goal_time_base_s': 'sim s of a goal\'s time budget, plus goal_time_per_m_s per metre '
+                        'from the robot when it was set, at most max_goal_time_s',
+    'goal_time_per_m_s': 'sim s per metre of a goal\'s straight-line distance added to '
+                         'goal_time_base_s',
     'max_probes': 'probe plans per goal after a strict no_path, then UNREACHABLE (0: off); '
                   'replans ending in a probe plan do not count against max_replans',
     'probe_cost': 'cost per cell length of believed-occupied cells in a probe plan',

@@ -53,11 +53,15 @@ goal ('retries' after that) and at most ``max_collisions`` contacts per goal
 a wall the map has found in cells costed unknown when the path was planned (unknown,
 or a wall not yet confirmed from near) is exploration, not a failed retry, and is not
 counted in max_replans (each such replan needs an occupied cell that has not excused
-one before, so the map bounds them). A goal not reached in ``max_goal_time_s`` is
-given up ('timeout'): a goal inside furniture stays reachable in belief through the
-unseen cells behind it (the wall behind a sofa, the unconfirmed stretches of the room's
-walls and the unknown beyond them) until the whole room is mapped from near, which
-no retry count bounds. Any failure publishes an empty path and the planner stays
+one before, so the map bounds them). A goal not reached in its time budget is given
+up ('timeout'): a goal inside furniture stays reachable in belief through the unseen
+cells behind it (the wall behind a sofa, the unconfirmed stretches of the room's walls
+and the unknown beyond them) until the whole room is mapped from near, which no retry
+count bounds. The budget is ``goal_time_base_s`` plus ``goal_time_per_m_s`` per metre
+from the robot to the goal when it was set, at most ``max_goal_time_s``: a near goal
+not reached in a minute is most likely inside something, and the robot's heading
+drifts with every minute it spends looking (bench-motion's misses after the sofa's
+goal, 1.4 m away, came after its 120 s). Any failure publishes an empty path and the planner stays
 UNREACHABLE until the next goal: it never spins on an unreachable goal.
 
 Probing (``max_probes``): the sonar map, built from afar, closes a passage narrower than
@@ -198,8 +202,13 @@ class PlannerConfig:
     min_replan_period_s: float = 1.0    # replans at least this far apart
     max_replans: int = 20               # per goal; then UNREACHABLE reason=retries
     max_collisions: int = 5             # per goal; then UNREACHABLE reason=collisions
-    max_goal_time_s: float = 120.0      # sim s per goal; then UNREACHABLE reason=timeout
-                                        # (0: no limit)
+    max_goal_time_s: float = 120.0      # sim s per goal at most; then UNREACHABLE
+                                        # reason=timeout (0: no limit) ...
+    goal_time_base_s: float = 30.0      # ... and at most this plus goal_time_per_m_s per
+    goal_time_per_m_s: float = 30.0     # metre from the robot to the goal when it was set
+                                        # (a goal inside a sofa 1.4 m away: 72 s; every
+                                        # goal reached in 1353 of bench-motion's, 24 s or
+                                        # more inside it; 0 and max: the cap alone)
     max_probes: int = 6                 # probe plans per goal after a strict no_path (0: off)
     probe_detour_factor: float = 1.3    # probe, too, where the strict plan costs this many
                                         # times the probe plan (inf: after no_path only)
@@ -227,7 +236,8 @@ class PlannerConfig:
         for name in ('start_snap_m', 'goal_snap_m', 'mark_radius_m', 'mark_lifetime_s',
                      'min_replan_period_s', 'probe_mark_radius_m', 'probe_commit_m',
                      'goal_confirm_m',
-                     'path_hysteresis_m', 'max_goal_time_s'):
+                     'path_hysteresis_m', 'max_goal_time_s', 'goal_time_base_s',
+                     'goal_time_per_m_s'):
             _check(name, getattr(self, name), 'finite and >= 0', lambda v: v >= 0)
         v = self.probe_detour_factor
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 1.0:
@@ -382,6 +392,7 @@ class GoalPlanner:
         self._announce = False                  # a status change not yet returned by step
         self._last_plan_t = -math.inf
         self._goal_t = 0.0                      # sim s the goal came
+        self._goal_distance: float | None = None  # m from the robot then (time budget)
         self._controller_line = ''              # last controller status seen
         self._line_at_plan = ''                 # ... when the current path was made
         self._cache_key = None
@@ -413,6 +424,7 @@ class GoalPlanner:
         self._goal_seq += 1
         self._goal_t = float(now)
         self.goal = (float(x), float(y))
+        self._goal_distance = None          # set by goal_time_budget once a pose is known
         self.replans = self.collisions = 0
         self.probes = self._probe_replans = self.exploring_replans = 0
         self._pending_exploring = False
@@ -544,11 +556,13 @@ class GoalPlanner:
         if self.state == WAITING and self._occupancy is not None and self.pose is not None:
             return self._attempt(now, '')
         if self.state in (WAITING, PLANNED) and cfg.max_goal_time_s:
+            budget = self.goal_time_budget()
             if now < self._goal_t:
                 self._goal_t = now      # the clock went back: a restarted simulation
-            elif now - self._goal_t > cfg.max_goal_time_s:
+            elif budget is not None and now - self._goal_t > budget:
                 return self._give_up('timeout', f'goal {self._goal_text()} not reached in '
-                                     f'{cfg.max_goal_time_s:.0f} s')
+                                     f'{budget:.0f} s ({self._goal_distance:.2f} m away '
+                                     'when it was set)')
         if self.state == PLANNED:
             if self.collisions >= cfg.max_collisions:
                 return self._give_up('collisions', f'{self.collisions} collisions on the way '
@@ -801,6 +815,23 @@ class GoalPlanner:
                 found.append(key)
         self._revealed.update(found)
         return bool(found)
+
+    def goal_time_budget(self) -> float | None:
+        """Sim s this goal may take: goal_time_base_s plus goal_time_per_m_s per metre of
+        straight line from the robot when the goal was set (or when its pose first came),
+        at most max_goal_time_s. None while neither goal nor pose is known; inf with no
+        limit. A goal inside furniture stays reachable in belief until the room is mapped
+        from near (module docstring), so only time ends it, and a near one that is not
+        reached in a minute or so is most likely inside something."""
+        cfg = self.config
+        if not cfg.max_goal_time_s:
+            return math.inf
+        if self._goal_distance is None:
+            if self.goal is None or self.pose is None:
+                return None
+            self._goal_distance = math.dist(self.goal, self.pose[:2])
+        return min(cfg.max_goal_time_s,
+                   cfg.goal_time_base_s + cfg.goal_time_per_m_s * self._goal_distance)
 
     def _give_up(self, reason: str, message: str) -> Update:
         self.state, self.reason = UNREACHABLE, reason
