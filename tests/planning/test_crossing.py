@@ -145,9 +145,22 @@ def test_no_line_up_vertex_without_a_straight_approach():
     # a start already in the throat: nothing left to line up on
     near = np.array([[1.9, 1.5], [2.35, 1.5], [3.0, 2.1]])
     assert lined_up(near, first_throat(near, cs), (1.9, 1.5, 0.0)) is None
-    # far beside the axis (a robot coming along the wall): not cut short
-    path, _ = straightened([[1.0, 0.9], [3.0, 2.1]])
-    assert lined_up(np.vstack([[1.72, 1.2], path[2:]]), throat, (1.72, 1.2, 1.5)) is None
+
+
+def test_a_robot_past_the_vertex_far_beside_the_axis_goes_back_to_it():
+    """A robot 0.3 m beside the axis and past the line-up vertex (come along the wall,
+    or left beside the mouth after a look) stops and turns at the vertex itself: the
+    path from the robot to the axis is not cut at the look-ahead."""
+    path, cs = straightened([[1.0, 0.9], [3.0, 2.1]])
+    throat = first_throat(path, cs)
+    new, i = lined_up(np.vstack([[1.72, 1.2], path[2:]]), throat, (1.72, 1.2, 1.5))
+    assert i == 1 and tuple(new[0]) == (1.72, 1.2)
+    assert tuple(new[1]) == pytest.approx((1.65, 1.5))
+    assert new[1:6] == pytest.approx(np.array([[1.65 + 0.1 * k, 1.5] for k in range(4)]
+                                              + [[2.0, 1.5]]))
+    # 0.11 m beside the axis, 0.28 m out (bench-motion's contact): the same
+    new, i = lined_up(np.vstack([[1.72, 1.39], path[2:]]), throat, (1.72, 1.39, 0.8))
+    assert i == 1 and tuple(new[1]) == pytest.approx((1.65, 1.5))
 
 
 def test_the_fix_takes_the_estimates_lateral_drift_out_near_the_throat():

@@ -107,6 +107,10 @@ def axis_frame(throat: Throat, x: float, y: float, theta: float) -> tuple:
 AXIS_STEP_M = 0.1           # waypoints along a throat's axis from the line-up point
 
 
+BESIDE_M = 0.1             # a robot past the line-up point this near the axis lines up
+#                            where it is; farther beside it, back at the line-up point
+
+
 def line_up(points, throat: Throat, pose, config: CrossingConfig, line_up_rad: float):
     """(points, index): the path with the waypoint to stop and line up on before the
     throat it threads, and that waypoint's index (the position controller's precise
@@ -116,11 +120,14 @@ def line_up(points, throat: Throat, pose, config: CrossingConfig, line_up_rad: f
     approach_min_m before its middle to the middle: the planner's straight approach
     (path_smoothing.straight_through_throats). The line-up point is where that run
     starts, approach_min_m..approach_max_m before the middle (0.45 m out on a longer
-    run). A robot already past it, within 0.1 m of the axis and still approach_min_m
-    out, lines up 3 cm ahead of where it is instead: the path is cut to go there
-    first (a replan near the throat). From the line-up point to the middle the path
-    has a waypoint every AXIS_STEP_M on the axis. None also when the robot is closer
-    than that, farther off the axis, or already on it and facing along it."""
+    run). A robot already past it but still approach_min_m out lines up 3 cm ahead of
+    where it is instead if it is within BESIDE_M of the axis (a replan near the
+    throat: the path is cut to go there first), and goes back to the run's start if
+    it is farther beside it: left there, the position controller cut from the robot
+    to the axis at its look-ahead and entered obliquely (a bench-motion contact, 0.11 m
+    beside the axis 0.28 m out). From the line-up point to the middle the path has a
+    waypoint every AXIS_STEP_M on the axis. None also when the robot is closer than
+    approach_min_m, or already on the axis and facing along it."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     if len(pts) < 2 or pose is None:
         return None
@@ -142,12 +149,15 @@ def line_up(points, throat: Throat, pose, config: CrossingConfig, line_up_rad: f
     target = max(float(along[a]), -config.approach_max_m)
     if r_along < target - 0.02:             # before it: the run's start, or a point of it
         keep = [pts[k] for k in range(a + 1) if along[k] < target - 1e-9]
-    else:                                   # past it: 3 cm ahead of the robot
-        if abs(r_across) > 0.1 or (abs(r_across) <= tol and abs(psi) <= line_up_rad):
-            return None                     # far beside the axis, or lined up already
-        target = r_along + 0.03
-        if target > -config.approach_min_m:
-            return None
+    else:                                   # past it
+        if abs(r_across) <= tol and abs(psi) <= line_up_rad:
+            return None                     # lined up already
+        if abs(r_across) <= BESIDE_M:       # near the axis: 3 cm ahead of the robot
+            target = r_along + 0.03
+            if target > -config.approach_min_m:
+                return None
+        # else far beside the axis (come along the wall, or left beside the mouth by a
+        # look): back to the run's start, to stop and turn there, not cut the corner
         keep = [pts[0]]
     if not keep:
         return None                         # the run starts at the robot: no room
