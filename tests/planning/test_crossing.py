@@ -147,20 +147,23 @@ def test_no_line_up_vertex_without_a_straight_approach():
     assert lined_up(near, first_throat(near, cs), (1.9, 1.5, 0.0)) is None
 
 
-def test_a_robot_past_the_vertex_far_beside_the_axis_goes_back_to_it():
-    """A robot 0.3 m beside the axis and past the line-up vertex (come along the wall,
-    or left beside the mouth after a look) stops and turns at the vertex itself: the
-    path from the robot to the axis is not cut at the look-ahead."""
+def test_a_robot_past_the_vertex_beside_the_axis_goes_back_to_it():
+    """A robot 0.15 m beside the axis and past the line-up vertex (left beside the
+    mouth by a look) stops and turns at the vertex itself: the path from the robot to
+    the axis is not cut at the look-ahead."""
     path, cs = straightened([[1.0, 0.9], [3.0, 2.1]])
     throat = first_throat(path, cs)
-    new, i = lined_up(np.vstack([[1.72, 1.2], path[2:]]), throat, (1.72, 1.2, 1.5))
-    assert i == 1 and tuple(new[0]) == (1.72, 1.2)
+    new, i = lined_up(np.vstack([[1.72, 1.35], path[2:]]), throat, (1.72, 1.35, 1.5))
+    assert i == 1 and tuple(new[0]) == (1.72, 1.35)
     assert tuple(new[1]) == pytest.approx((1.65, 1.5))
     assert new[1:6] == pytest.approx(np.array([[1.65 + 0.1 * k, 1.5] for k in range(4)]
                                               + [[2.0, 1.5]]))
     # 0.11 m beside the axis, 0.28 m out (bench-motion's contact): the same
     new, i = lined_up(np.vstack([[1.72, 1.39], path[2:]]), throat, (1.72, 1.39, 0.8))
     assert i == 1 and tuple(new[1]) == pytest.approx((1.65, 1.5))
+    # farther beside it than BACK_MAX_M it is not at this throat's mouth (a path that
+    # begins beyond a wall from its approach): no line-up
+    assert lined_up(np.vstack([[1.72, 1.25], path[2:]]), throat, (1.72, 1.25, 1.5)) is None
 
 
 def test_the_fix_takes_the_estimates_lateral_drift_out_near_the_throat():

@@ -108,7 +108,9 @@ AXIS_STEP_M = 0.1           # waypoints along a throat's axis from the line-up p
 
 
 BESIDE_M = 0.1             # a robot past the line-up point this near the axis lines up
-#                            where it is; farther beside it, back at the line-up point
+BACK_MAX_M = 0.2           # where it is; up to this beside it, back at the line-up point;
+#                            farther, it is not at the mouth (a path's start beyond a wall
+#                            from the throat's approach): no line-up
 
 
 def line_up(points, throat: Throat, pose, config: CrossingConfig, line_up_rad: float):
@@ -123,11 +125,14 @@ def line_up(points, throat: Throat, pose, config: CrossingConfig, line_up_rad: f
     run). A robot already past it but still approach_min_m out lines up 3 cm ahead of
     where it is instead if it is within BESIDE_M of the axis (a replan near the
     throat: the path is cut to go there first), and goes back to the run's start if
-    it is farther beside it: left there, the position controller cut from the robot
-    to the axis at its look-ahead and entered obliquely (a bench-motion contact, 0.11 m
-    beside the axis 0.28 m out). From the line-up point to the middle the path has a
-    waypoint every AXIS_STEP_M on the axis. None also when the robot is closer than
-    approach_min_m, or already on the axis and facing along it."""
+    it is up to BACK_MAX_M beside it: left there, the position controller cut from
+    the robot to the axis at its look-ahead and entered obliquely (a bench-motion
+    contact, 0.11 m beside the axis 0.28 m out). From the line-up point to the middle
+    the path has a waypoint every AXIS_STEP_M on the axis. None also when the robot
+    is closer than approach_min_m, farther beside the axis (it is not at this
+    throat: one bench-motion path began 0.77 m beside a throat's axis, beyond a wall,
+    and going back to its line-up point meant driving at that wall), or already on
+    the axis and facing along it."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     if len(pts) < 2 or pose is None:
         return None
@@ -156,8 +161,10 @@ def line_up(points, throat: Throat, pose, config: CrossingConfig, line_up_rad: f
             target = r_along + 0.03
             if target > -config.approach_min_m:
                 return None
-        # else far beside the axis (come along the wall, or left beside the mouth by a
-        # look): back to the run's start, to stop and turn there, not cut the corner
+        elif abs(r_across) > BACK_MAX_M:
+            return None                     # not at this throat's mouth at all
+        # else beside the mouth (left there by a look): back to the run's start, to stop
+        # and turn there, not cut the corner
         keep = [pts[0]]
     if not keep:
         return None                         # the run starts at the robot: no room
