@@ -82,7 +82,8 @@ def main(argv) -> int:
             wall, passage, n = free_counts(folder, config)
             sums[label] += (wall * n, passage * n, n)
             cols.append(f'{wall:8.1f} {passage:8.1f}')
-        name = f'{folder.parents[4].name}/{folder.name}' if len(folder.parents) > 4 else str(folder)
+        name = (f'{folder.parents[4].name}/{folder.name}' if len(folder.parents) > 4
+                else str(folder))
         print(f'{name:44} ' + ' | '.join(f'{c:>34}' for c in cols), flush=True)
     for label, (wall, passage, n) in sums.items():
         n = max(1.0, n)

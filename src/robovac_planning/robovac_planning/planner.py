@@ -61,8 +61,8 @@ count bounds. The budget is ``goal_time_base_s`` plus ``goal_time_per_m_s`` per 
 from the robot to the goal when it was set, at most ``max_goal_time_s``: a near goal
 not reached in a minute is most likely inside something, and the robot's heading
 drifts with every minute it spends looking (bench-motion's misses after the sofa's
-goal, 1.4 m away, came after its 120 s). Any failure publishes an empty path and the planner stays
-UNREACHABLE until the next goal: it never spins on an unreachable goal.
+goal, 1.4 m away, came after its 120 s). Any failure publishes an empty path and the
+planner stays UNREACHABLE until the next goal: it never spins on an unreachable goal.
 
 Probing (``max_probes``): the sonar map, built from afar, closes a passage narrower than
 the sonar's cone at that range (a 30 degree cone is wider than a 0.43 m gap beyond
@@ -206,9 +206,10 @@ class PlannerConfig:
                                         # reason=timeout (0: no limit) ...
     goal_time_base_s: float = 30.0      # ... and at most this plus goal_time_per_m_s per
     goal_time_per_m_s: float = 30.0     # metre from the robot to the goal when it was set
-                                        # (a goal inside a sofa 1.4 m away: 72 s; every
-                                        # goal reached in 1353 of bench-motion's, 24 s or
-                                        # more inside it; 0 and max: the cap alone)
+                                        # (a goal inside a sofa 1.4 m away: 72 s; the
+                                        # 1353 goals bench-motion reached: 24 s or more
+                                        # inside it; base = max and per_m 0: a fixed
+                                        # budget, as before)
     max_probes: int = 6                 # probe plans per goal after a strict no_path (0: off)
     probe_detour_factor: float = 1.3    # probe, too, where the strict plan costs this many
                                         # times the probe plan (inf: after no_path only)
@@ -819,7 +820,7 @@ class GoalPlanner:
     def goal_time_budget(self) -> float | None:
         """Sim s this goal may take: goal_time_base_s plus goal_time_per_m_s per metre of
         straight line from the robot when the goal was set (or when its pose first came),
-        at most max_goal_time_s. None while neither goal nor pose is known; inf with no
+        at most max_goal_time_s. None until both goal and pose are known; inf with no
         limit. A goal inside furniture stays reachable in belief until the room is mapped
         from near (module docstring), so only time ends it, and a near one that is not
         reached in a minute or so is most likely inside something."""
