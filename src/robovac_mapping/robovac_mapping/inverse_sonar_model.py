@@ -181,6 +181,13 @@ class SonarInverseModel:
         self.p_low = float(expit(config.l_free))
         self.half_fov = config.fov_rad / 2.0
 
+    @property
+    def reads_map(self) -> bool:
+        """Whether increments uses the map's probabilities (consensus, the shadow test or
+        the grazing rule): the grid computes them only then."""
+        c = self.config
+        return c.consensus or c.shadow_prob > 0.0 or c.grazing_free_weight < 1.0
+
     # ------------------------------------------------------------------ the reading
 
     def classify(self, z: float) -> tuple[bool, float]:

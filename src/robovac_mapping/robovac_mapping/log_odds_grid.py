@@ -233,9 +233,7 @@ class LogOddsGrid:
         self.ensure_contains(*box)
         rows, cols = self._window(box)
         window = self._l[rows, cols]                       # a view: updated in place
-        uses_map = (model.config.consensus or model.config.shadow_prob > 0.0
-                    or model.config.grazing_free_weight < 1.0)
-        prob = expit(window) if uses_map else None
+        prob = expit(window) if model.reads_map else None
         inc = model.increments(self._centres(rows, cols), sensor_pose, z, prob,
                                heard=self._confirmed[rows, cols]) - self.l0
         if weight != 1.0:
