@@ -16,6 +16,7 @@ from robovac_planning.config_space import (
 from robovac_planning.path_smoothing import (
     cells_to_points,
     densify,
+    find_throats,
     line_of_sight,
     segment_cells,
     shortcut,
@@ -172,3 +173,35 @@ def test_one_wall_or_a_wide_gap_is_no_throat():
         path = np.array([[1.0, 1.5], [3.0, 1.6]])
         assert np.array_equal(
             straight_through_throats(path, cs.cost, occ >= OCCUPIED, geo, r), path)
+
+
+def test_a_throat_in_a_wall_takes_its_axis_from_the_wall_not_a_ragged_jamb():
+    """A jamb's corner mapped a cell too far out (the sonar's smear) moves that jamb's
+    face, and with it the line between the faces, by a cell along the axis: the axis
+    stays the wall's normal, read from all the wall's cells round the gap."""
+    occ, geo, _ = _gap_world()
+    occ[34, 38] = OCCUPIED                  # the north jamb's west corner, smeared a cell
+    occ[33, 37] = OCCUPIED
+    r = inflate(occ, geo).config.inflation_radius_m
+    path = np.array([[1.0, 1.5], [3.0, 1.5]])
+    _, throats = find_throats(path, occ >= OCCUPIED, geo, r + 0.04)
+    assert len(throats) == 1
+    axis = np.array(throats[0].axis)
+    assert abs(math.degrees(math.atan2(axis[1], axis[0]))) < 1.0
+    # the faces alone would tilt it by several degrees: the gap is 8 cells, the shift 1-2
+    assert throats[0].centre[1] == pytest.approx(1.5, abs=0.03)
+
+
+def test_a_corridors_throat_runs_along_the_corridor():
+    """Two long walls either side of the path: their cells lie along the path, not
+    along the line between the faces, so the faces decide the axis (along the path)."""
+    occ = np.zeros((60, 80), dtype=np.int8)
+    occ[25, 10:70] = OCCUPIED               # y 1.25 .. 1.30
+    occ[33, 10:70] = OCCUPIED               # y 1.65 .. 1.70
+    geo = GridGeometry(0.05, 0.0, 0.0)
+    r = inflate(occ, geo).config.inflation_radius_m
+    path = np.array([[0.2, 1.475], [3.8, 1.475]])
+    _, throats = find_throats(path, occ >= OCCUPIED, geo, r + 0.04)
+    assert throats
+    for t in throats:
+        assert abs(t.axis[1]) < 0.02 and t.axis[0] > 0

@@ -853,6 +853,22 @@ def test_a_probe_path_meets_its_crossing_straight():
     assert u.status.endswith('probe=1') and u.path[0, :2] == pytest.approx([1.70, 0.5])
 
 
+def test_a_probe_through_a_gap_mapped_too_narrow_goes_straight_through_its_middle():
+    # the sonars' arcs leave 6 cells (0.30 m) of the gap: too narrow for the strict
+    # plan, but a throat. From the side, the probe's crossing as A* found it ran
+    # obliquely through the gap; it now runs on the gap's axis through its middle as a
+    # strict path does, so the controller lines up on it (crossing.line_up) before it
+    # looks (a bench-motion probe entered at 25 degrees and was stopped by the jamb)
+    from robovac_planning.planner import PROBE_LEAD_M
+    occ = walled()
+    occ[26:32, 39:41] = 0                   # y 1.30 .. 1.60
+    for pose, goal in (((1.0, 0.5, 0.0), (3.0, 2.5)), ((1.0, 2.6, 0.0), (3.2, 0.6))):
+        p, u = ready(occ, pose=pose, goal=goal)
+        assert u.status.endswith('probe=1'), pose
+        straight = crossing(u.path, 2.0 - PROBE_LEAD_M + 0.03, 2.0 + PROBE_LEAD_M - 0.03)
+        assert np.abs(straight[:, 1] - 1.45).max() < 1e-6, pose
+
+
 def test_probe_prefers_a_partly_reopened_gap_to_solid_wall():
     # the robot looked at the gap from the side: its middle four cells are no longer
     # occupied (uncertain), only the jambs' inflation still closes it for the strict plan

@@ -1,7 +1,8 @@
 """Crossing a passage not much wider than the robot: the controller's part.
 
-The planner takes a strict path through a throat on the throat's axis, 0.35 m either
-side of its middle where that fits (``path_smoothing.straight_through_throats``). The
+The planner takes a path (strict, or a probe through a gap the map has narrowed)
+through a throat on the throat's axis, 0.35 m either side of its middle where that fits
+(``path_smoothing.straight_through_throats``). The
 controller then does two things there:
 
 1. **It lines up before it enters.** The vertex where the straight approach begins

@@ -187,7 +187,7 @@ def smooth_path(path, cost_grid, geometry: GridGeometry, spacing_m: float | None
 class Throat:
     """A passage not much wider than the robot that a path threads: ``centre`` halfway
     between its two jambs, ``axis`` the unit vector across it (perpendicular to the
-    line between the jambs, pointing the way the path goes), ``half_width_m`` half the
+    line of the jambs, ``_wall_line``, pointing the way the path goes), ``half_width_m`` half the
     gap between the jambs' faces on the map; ``span`` the first and last index of the
     densified path's points in it (``find_throats``); ``thickness_m`` the jambs' depth
     along the axis on the map (their cells within a cell of the nearest)."""
@@ -259,7 +259,8 @@ def _throat(dense, group, tree, cells, res, reach) -> Throat | None:
     if np.hypot(*across) > 2.0 * (reach + res):
         return None                         # wider than a throat (the faces' cells)
     centre = (left + right) / 2.0
-    axis = np.array([across[1], -across[0]]) / np.hypot(*across)
+    line = _wall_line(near, across)
+    axis = np.array([line[1], -line[0]])
     if axis @ tangent < 0:
         axis = -axis
     # the gap between the faces: the nearest cell on each side, across the path, less
@@ -350,6 +351,28 @@ def _splice(dense, throat: Throat, cost, geometry, lead_m):
     if not (np.isfinite(crossed) & (crossed <= limit)).all():
         return None
     return i, j, stretch
+
+
+WALL_ELONGATION = 3.0        # a throat's cells lie along one line (a doorway's wall) when
+WALL_ALIGN_RAD = math.radians(25.0)  # their spread along it is this many times that across
+#                              it, and that line is this near the line between the jambs
+
+
+def _wall_line(near, across) -> np.ndarray:
+    """The unit vector along the line of a throat's jambs: the principal direction of
+    the occupied cells round it where they lie along one line with both jambs on it
+    (a gap in a wall), else the direction between the two jambs' faces (two posts, a
+    corridor's walls). Why: the faces are the few cells nearest the path, and a jamb's
+    corner mapped a cell too far along the axis tilted the throat's axis; in the
+    bench-motion runs of the last stops the mapped passage's axis was 4-8 degrees off,
+    where the wall's 20-odd cells give it within a degree or two."""
+    u = across / np.hypot(*across)
+    spread = near - near.mean(axis=0)
+    w, v = np.linalg.eigh(spread.T @ spread)
+    line = v[:, 1]
+    if w[1] < WALL_ELONGATION ** 2 * max(w[0], 1e-12) or abs(line @ u) < math.cos(WALL_ALIGN_RAD):
+        return u
+    return line if line @ u > 0 else -line
 
 
 def values_at(grid, geometry: GridGeometry, points, outside: float = math.inf) -> np.ndarray:

@@ -37,7 +37,8 @@ Planning (``plan``):
 5. ``astar.plan`` (coarse-to-fine, seed eqs 3.70-3.71), then
    ``path_smoothing.smooth_path`` (line of sight, never across a dearer cell),
    ``straight_through_throats`` (a passage within THROAT_SLACK_M of the robot's
-   radius + margin crossed on its axis through its middle, THROAT_LEADS_M either side)
+   radius + margin crossed on its axis through its middle, THROAT_LEADS_M either side;
+   a probe path's too)
    and ``densify`` to waypoints at most ``waypoint_spacing_m`` apart, each oriented
    along the path (the last along the last segment).
 
@@ -83,7 +84,14 @@ ahead some seconds.
    shortest way, and prefers a gap the mapper has begun to reopen (only the jambs'
    inflation still closing it) to solid wall. The smoothing keeps the crossing as A*
    found it (the floor stretches before and after are shortened separately, so no
-   shortcut turns the crossing oblique). It is published as a normal /plan, status
+   shortcut turns the crossing oblique). Where the crossing threads a throat of the
+   map (a gap the sonars' arcs narrowed below what the strict plan needs, not solid
+   wall), ``straight_through_throats`` then takes it onto the throat's axis through its
+   middle, as for a strict path, so the controller lines up before it looks: as A*
+   found it, the crossing ran along a grid row off the gap's middle, or obliquely (a
+   bench-motion probe came in at 25 degrees and the predictive check stopped it at the
+   jamb; its probe mark, and the next one at the other jamb, then closed the passage
+   for that goal). It is published as a normal /plan, status
    ``PLANNED ... probe=1``; the controller's predictive check stops the robot in front
    of the believed-occupied cells, where its sonars look through a real gap from close
    range.
@@ -175,7 +183,7 @@ TRACK_STEP_M = 0.025                # the robot's own track: a point each this f
 TRACK_POINTS = 200                  # ... the last 5 m of it, see GoalPlanner._snap_start
 PROBE_LEAD_M = 0.2                  # a probe path meets its crossing straight for this
                                     # long, see GoalPlanner._smooth_probe
-THROAT_LEADS_M = (0.35, PROBE_LEAD_M)   # a strict one goes straight through a throat this
+THROAT_LEADS_M = (0.35, PROBE_LEAD_M)   # a path goes straight through a throat this
                                     # long either side, the first that fits: 0.35 m lets
                                     # the controller stop on the axis and line up where
                                     # its side sonars see both jambs (crossing.py)
@@ -703,11 +711,10 @@ class GoalPlanner:
             else:
                 points[-1] = goal
         points = np.array(points, dtype=float)
-        if not probe:
-            points = straight_through_throats(points, cspace.cost, cspace.clearance_m <= 0.0,
-                                              geo, cfg.cspace.inflation_radius_m,
-                                              THROAT_SLACK_M, THROAT_LEADS_M,
-                                              cspace.clearance_m)
+        points = straight_through_throats(points, cost, cspace.clearance_m <= 0.0,
+                                          geo, cfg.cspace.inflation_radius_m,
+                                          THROAT_SLACK_M, THROAT_LEADS_M,
+                                          cspace.clearance_m)
         dense = densify(points, cfg.waypoint_spacing_m)
         yaw0 = self.pose[2] if self.pose is not None else 0.0
         poses = _poses(dense, yaw0)
