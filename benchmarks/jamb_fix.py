@@ -1,7 +1,7 @@
 """How well the controller's jamb fix (crossing.JambFix) would have measured the
 estimate's lateral drift in recorded crossings of bench-motion's passage.
 
-    .venv/bin/python benchmarks/jamb_fix.py RUN_FOLDER [...] [half_width=0.20] [NAME=VALUE ...]
+    .venv/bin/python benchmarks/jamb_fix.py RUN_FOLDER [...] [--mapped] [half_width=0.20] [NAME=VALUE ...]
 
 RUN_FOLDERs are bench-motion runs of motion_passages (bag/, ground_truth.csv,
 estimate.csv). The passage's true throat (the inner wall's gap, x 2.95-3.05 m,
@@ -10,15 +10,21 @@ ground-truth pose, its axis the way the estimate faces (east or west); each bag'
 /sonar/left and /sonar/right readings are fed to a JambFix with the estimate's pose
 at their stamp, as the pid_controller feeds it. ``half_width`` is the throat's half
 width the fix is given (the map's 0.40 m gap: 0.20; the world's is 0.215).
-NAME=VALUE overrides a CrossingConfig field.
+``--mapped``: the fix gets the throat the controller would: ``find_throats`` on the
+bag's latest /map along a line through the passage's middle (none where the map has
+no throat there), so the map's errors (a gap narrowed by the arcs, a jamb smeared
+along the axis) are in play. NAME=VALUE overrides a CrossingConfig field.
 
-Prints, over the crossings (the robot's true centre passing the wall's middle), how
-many had a fix by the time the estimate was 0.12 m before the middle, and for every
-reading where a fix applied, the fix against the estimate's true lateral error
-(estimate minus truth, across the axis): the share within 1 and 2 cm, and the mean
-error left with and without the fix. Open loop: the robot did not answer the fix,
-so where it came in at an angle the fix may find nothing. Reads ground truth: a tool
-for the bench, not for the stack.
+The fix is right when the controller, steering the corrected pose onto the throat's
+axis, puts the robot on the true passage's axis: when it equals the estimate's offset
+from the fix's throat less the truth's offset from the true axis (with the true throat:
+the estimate's lateral error). Prints, over the crossings (the robot's true centre
+passing the wall's middle), how many had a fix by the time the estimate was 0.12 m
+before the middle, and for every reading where a fix applied, the fix against that:
+the share within 1 and 2 cm, the share more than 3 cm off with and without the fix,
+and the mean error left with and without it. Open loop: the robot did not answer the
+fix, so where it came in at an angle the fix may find nothing. Reads ground truth: a
+tool for the bench, not for the stack.
 """
 from __future__ import annotations
 
@@ -30,7 +36,8 @@ from pathlib import Path
 import numpy as np
 from lockstep_runs import bag_messages, read_ground_truth, to_odom
 from robovac_planning.crossing import CrossingConfig, JambFix, axis_frame
-from robovac_planning.path_smoothing import Throat
+from robovac_planning.config_space import CSpaceConfig, GridGeometry
+from robovac_planning.path_smoothing import THROAT_SLACK_M, Throat, find_throats
 from robovac_planning.safety import SafetyConfig
 from robovac_sim.evaluation import to_frame
 
@@ -38,11 +45,13 @@ MIDDLE_WORLD = (3.0, 1.415)         # benchmarks/worlds/motion_passages.yaml's p
 
 
 def parse(args):
-    runs, half, over = [], 0.20, {}
+    runs, half, over, mapped = [], 0.20, {}, False
     fields = {f.name: f for f in dataclasses.fields(CrossingConfig)}
     for a in args:
         name, sep, value = a.partition('=')
-        if not sep:
+        if a == '--mapped':
+            mapped = True
+        elif not sep:
             runs.append(Path(a))
         elif name == 'half_width':
             half = float(value)
@@ -51,41 +60,68 @@ def parse(args):
             over[name] = (value.lower() == 'true') if kind is bool else kind(float(value))
         else:
             raise SystemExit(f'{name!r} is neither half_width nor a CrossingConfig field')
-    return runs, half, CrossingConfig(**over)
+    return runs, half, CrossingConfig(**over), mapped
 
 
-def replay(run: Path, half: float, config: CrossingConfig):
-    """(fix rows (fix, true error), crossings, crossings with a fix) of one run."""
+def mapped_throats(grid, middle, east) -> dict:
+    """The throat find_throats finds on the /map ``grid`` along a line through the
+    passage's middle, each way (+1 east, -1 west; None where the map has none there)."""
+    info = grid.info
+    occupied = np.array(grid.data, dtype=np.int16).reshape(info.height, info.width) \
+        >= CSpaceConfig().occupied_threshold
+    geometry = GridGeometry(info.resolution, info.origin.position.x, info.origin.position.y)
+    reach = CSpaceConfig().inflation_radius_m + THROAT_SLACK_M
+    out = {}
+    for side in (+1, -1):
+        line = np.array([middle - 0.8 * side * east, middle + 0.8 * side * east])
+        _, found = find_throats(line, occupied, geometry, reach)
+        near = [t for t in found if math.dist(t.centre, middle) < 0.12]
+        out[side] = near[0] if near else None
+    return out
+
+
+def replay(run: Path, half: float, config: CrossingConfig, mapped: bool = False):
+    """(fix rows (fix, right fix), crossings, crossings with a fix) of one run."""
     gtw = read_ground_truth(run)
     origin = tuple(gtw[0, 1:4])
     gt = to_odom(gtw)
     est = np.loadtxt(run / 'estimate.csv', delimiter=',', skiprows=1, ndmin=2)
     cx, cy = to_frame(np.array([MIDDLE_WORLD[0]]), np.array([MIDDLE_WORLD[1]]), origin)
-    east = (math.cos(-origin[2]), math.sin(-origin[2]))
-    throats = {+1: Throat((float(cx[0]), float(cy[0])), east, half, (0, 0)),
-               -1: Throat((float(cx[0]), float(cy[0])), (-east[0], -east[1]), half, (0, 0))}
-    sonars = SafetyConfig().sonars
-    fix = JambFix(config, sonars['left'], sonars['right'])
+    middle = np.array([float(cx[0]), float(cy[0])])
+    east = np.array([math.cos(-origin[2]), math.sin(-origin[2])])
+    true = {+1: Throat(tuple(middle), tuple(east), half, (0, 0)),
+            -1: Throat(tuple(middle), tuple(-east), half, (0, 0))}
+    given = dict(true) if not mapped else {+1: None, -1: None}
+    safety = SafetyConfig()
+    fix = JambFix(config, safety.sonars['left'], safety.sonars['right'],
+                  safety.robot_radius_m)
     rows, fixed_before = [], []
-    for topic, _, msg in bag_messages(run / 'bag', ['/sonar/left', '/sonar/right']):
+    topics = ['/sonar/left', '/sonar/right'] + (['/map'] if mapped else [])
+    for topic, _, msg in bag_messages(run / 'bag', topics):
+        if topic == '/map':
+            given = mapped_throats(msg, middle, east)
+            continue
         t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         j, i = np.searchsorted(est[:, 0], t), np.searchsorted(gt[:, 0], t)
         if j >= len(est) or i >= len(gt):
             continue
         pose = tuple(est[j, 1:4])
         side = +1 if math.cos(pose[2] - math.atan2(east[1], east[0])) >= 0 else -1
-        fix.set_throat(throats[side])
+        throat = given[side]
+        fix.set_throat(throat)
+        if throat is None:
+            continue
         fix.corrected(pose)                 # as the controller's cycle: forgets far away
         fix.add_range(topic.rsplit('/', 1)[-1], msg.range, t, pose)
         e = fix.fix(pose)
-        along, across, _ = axis_frame(throats[side], *pose)
-        true_across = axis_frame(throats[side], *gt[i, 1:4])[1]
+        along = axis_frame(true[side], *pose)[0]
+        right = axis_frame(throat, *pose)[1] - axis_frame(true[side], *gt[i, 1:4])[1]
         if e != 0.0:
-            rows.append((e, across - true_across))
+            rows.append((e, right))
         if -0.2 <= along <= -0.12:
             fixed_before.append((t, e != 0.0))
     # crossings: the true centre passing the middle along the axis
-    a = np.array([axis_frame(throats[+1], *p)[:2] for p in gt[:, 1:4]])
+    a = np.array([axis_frame(true[+1], *p)[:2] for p in gt[:, 1:4]])
     passes = np.flatnonzero((np.diff(np.sign(a[:, 0])) != 0) & (np.abs(a[1:, 1]) < 0.1))
     crossings, with_fix = 0, 0
     for k in passes:
@@ -97,27 +133,29 @@ def replay(run: Path, half: float, config: CrossingConfig):
 
 
 def main(argv=None) -> int:
-    runs, half, config = parse(sys.argv[1:] if argv is None else argv)
+    runs, half, config, mapped = parse(sys.argv[1:] if argv is None else argv)
     if not runs:
         raise SystemExit(__doc__)
     all_rows, n_cross, n_fix = [], 0, 0
     for run in runs:
-        rows, crossings, with_fix = replay(run, half, config)
+        rows, crossings, with_fix = replay(run, half, config, mapped)
         all_rows += rows
         n_cross += crossings
         n_fix += with_fix
         r = np.array(rows) if rows else np.zeros((0, 2))
         err = np.abs(r[:, 0] - r[:, 1]) if len(r) else r
         print(f'{run}: crossings {crossings}, with a fix {with_fix}; readings fixed '
-              f'{len(r)}, median |fix - true| {np.median(err) * 100 if len(r) else math.nan:.2f} cm')
+              f'{len(r)}, median |fix - right| {np.median(err) * 100 if len(r) else math.nan:.2f} cm')
     r = np.array(all_rows) if all_rows else np.zeros((0, 2))
+    given = "the map's throat" if mapped else f'half_width {half} m'
     print(f'\n{n_fix} of {n_cross} crossings had a fix 0.12-0.2 m before the middle '
-          f'(half_width {half} m)')
+          f'({given})')
     if len(r):
         err = np.abs(r[:, 0] - r[:, 1])
         print(f'{len(r)} readings with a fix: within 1 cm {np.mean(err <= 0.01):.2f}, within '
               f'2 cm {np.mean(err <= 0.02):.2f}; mean lateral error {np.mean(np.abs(r[:, 1])) * 100:.2f} '
-              f'cm without the fix, {np.mean(err) * 100:.2f} cm with it')
+              f'cm without the fix, {np.mean(err) * 100:.2f} cm with it; more than 3 cm off '
+              f'{np.mean(err > 0.03):.3f} with it, {np.mean(np.abs(r[:, 1]) > 0.03):.3f} without')
     return 0
 
 

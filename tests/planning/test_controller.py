@@ -783,9 +783,12 @@ def cross_the_gap(crossing: CrossingConfig, drift=0.05):
 
     def feed():
         p = loop.plant
-        ranges = side_sonar_ranges((p.x, p.y, p.th), sonars)
-        for name in sonars:
-            ctrl.update_sonar(name, ranges.get(name, math.inf), loop.t)
+        # each sonar ranges at the sim's ~3.3 Hz (the HC-SR04's 60 ms cycle, three in
+        # turn): a range every 50 ms tick gave the jamb fix six times the readings
+        if round(loop.t / DT) % 6 == 0:
+            ranges = side_sonar_ranges((p.x, p.y, p.th), sonars)
+            for name in sonars:
+                ctrl.update_sonar(name, ranges.get(name, math.inf), loop.t)
         for name in ('left', 'right'):
             ctrl.update_cliff(name, FLOOR, loop.t)
 
@@ -816,7 +819,11 @@ def test_a_drifted_estimate_crosses_a_narrow_gap_in_its_middle_by_the_jambs():
     stopped = np.flatnonzero((np.abs(x - 1.65) < 0.03) & (np.abs(y - 1.45) < 0.03)
                              & (np.hypot(*np.gradient(track[:, 1:3], axis=0).T) < 1e-4))
     assert len(stopped)
-    assert np.abs(np.remainder(track[inside, 3] + math.pi, math.tau) - math.pi).max() < 0.1
+    # at the sonars' real rate the fit comes some 0.2 m out, and the last of the 5 cm it
+    # takes out is steered in the mouth: in at 0.17 rad, where a disc keeps 2.4 of the
+    # 3.5 cm a side (with a range every 50 ms tick, as this test fed them before, the
+    # fit came at the line-up point and the robot entered within 0.1 rad)
+    assert np.abs(np.remainder(track[inside, 3] + math.pi, math.tau) - math.pi).max() < 0.2
     # and slow from there: the side sonars see each corner several times
     x = track[:, 1]
     assert np.diff(x)[(x[1:] > 1.7) & (x[1:] < 1.85)].max() <= 0.125 * DT

@@ -193,6 +193,41 @@ def test_the_fix_takes_the_estimates_lateral_drift_out_near_the_throat():
     assert fix.fix((1.70, 3.55, 0.0)) == 0.0
 
 
+def test_the_fix_needs_ranges_from_a_moving_robot_on_a_throat_as_wide_as_it():
+    """Ranges from one place (the robot stopped to look, a probe) leave the half width to
+    the map, whose error then goes into the shift: bench-motion replays with the map's
+    throat had fits 4-8 cm off there. So one place gives no fit however long the robot
+    stands; nor does a throat the map makes narrower than the robot."""
+    fix = JambFix(CrossingConfig(), LEFT, RIGHT, 0.165)
+    fix.set_throat(THROAT)
+    standing = approach((1.62, 1.45), 0.05, steps=1) * 30
+    for name, r, est in standing:
+        fix.add_range(name, r, 0.0, est)
+    assert fix.fits == 0 and fix.fix((1.62, 1.5, 0.0)) == 0.0
+    # without the rule the same ranges give a fit
+    free = JambFix(CrossingConfig(), LEFT, RIGHT)
+    import robovac_planning.crossing as crossing_module
+    span, place = crossing_module.MIN_SPAN_M, crossing_module.SAME_PLACE_M
+    try:
+        crossing_module.MIN_SPAN_M = crossing_module.SAME_PLACE_M = 0.0
+        free.set_throat(THROAT)
+        for name, r, est in standing:
+            free.add_range(name, r, 0.0, est)
+    finally:
+        crossing_module.MIN_SPAN_M, crossing_module.SAME_PLACE_M = span, place
+    assert free.fits > 0
+    # driving on from there, it measures
+    for name, r, est in approach((1.45, 1.45), 0.05):
+        fix.add_range(name, r, 0.0, est)
+    assert fix.fix((1.70, 1.55, 0.0)) == pytest.approx(0.05, abs=2e-3)
+    # the map's gap narrower than the robot (0.15 m half width, the robot 0.165 m)
+    narrow = JambFix(CrossingConfig(), LEFT, RIGHT, 0.165)
+    narrow.set_throat(Throat((2.0, 1.5), (1.0, 0.0), 0.15, (0, 0)))
+    for name, r, est in approach((1.45, 1.45), 0.05):
+        narrow.add_range(name, r, 0.0, est)
+    assert narrow.fits == 0 and narrow.fix((1.70, 1.55, 0.0)) == 0.0
+
+
 def test_the_fix_takes_ranges_only_on_a_straight_approach():
     for kwargs in ({'heading': 0.4}, {}):               # facing away; or ...
         fix = JambFix(CrossingConfig(), LEFT, RIGHT)

@@ -524,7 +524,8 @@ class MotionController:
         self._retreated = False             # ... already, on this plan
         self.retreats = 0
         sonars = config.safety.sonars       # the crossing's jamb fix (None: off)
-        self.jambs = JambFix(config.crossing, sonars['left'], sonars['right']) \
+        self.jambs = JambFix(config.crossing, sonars['left'], sonars['right'],
+                             config.safety.robot_radius_m) \
             if config.crossing.enabled and {'left', 'right'} <= set(sonars) else None
         self.approaches = 0                 # throat approaches lined up on, for diagnostics
 

@@ -38,6 +38,18 @@ controller then does two things there:
    code had a fit within 2 cm for 99 % of the readings (mean 0.43 cm against
    2.01 cm), and live three of its four crossings were fitted.
 
+   But the fix is given the map's throat, not the true one, and two things made it
+   worse than none there (``jamb_fix.py --mapped``, 2026-12-14, on the 16 motion_passages
+   runs of the two stops before: within 2 cm of the right fix for 69 % of the readings,
+   28 % more than 3 cm off, where steering the raw estimate left 4.4 % that far): a
+   robot stopped to look (a probe) filled the window with ranges from one place, where
+   the half width alone decides the shift, and the map's gap was often narrower than
+   the robot (half width 0.15 m for a real 0.215), beyond what its prior lets the fit
+   reach. So a sonar's range from within SAME_PLACE_M of its last one is skipped, a fit
+   needs ranges MIN_SPAN_M apart along the axis, and a throat the map makes narrower
+   than the robot gets no fix: 92 % within 2 cm, 2.5 % more than 3 cm off (4.7 %
+   without the fix on those readings), on fewer readings (1259 against 4350).
+
 Pure numpy: no rclpy. The sonar mounts are ``safety.SonarMount``.
 """
 from __future__ import annotations
@@ -355,6 +367,8 @@ def _fit(rows, across0: float, max_shift_m: float, half_width: float, thickness:
 
 
 STABLE_FIT_M = 0.01         # a fit is taken when the one before agrees this closely
+SAME_PLACE_M = 0.02         # a sonar's range this near its last one's place is skipped
+MIN_SPAN_M = 0.06           # a fit needs ranges from places this far apart along the axis
 
 
 class JambFix:
@@ -363,9 +377,11 @@ class JambFix:
     ranges and the pose; ``fix(pose)`` is the error to take out (m, to the left of the
     axis), 0 when there is no measurement or the robot is not near the throat."""
 
-    def __init__(self, config: CrossingConfig, left, right):
+    def __init__(self, config: CrossingConfig, left, right, min_half_width_m: float = 0.0):
         self.config = config
         self.mounts = {'left': left, 'right': right}
+        # a throat the map makes narrower than the robot is no model of the real jambs
+        self.min_half_width_m = float(min_half_width_m)
         self.throat: Throat | None = None
         self._readings: deque = deque(maxlen=config.window_readings)
         self._fix = None
@@ -380,9 +396,16 @@ class JambFix:
             math.dist(old.centre, throat.centre) < 0.05 and \
             float(np.dot(old.axis, throat.axis)) > math.cos(0.2)
         self.throat = throat
-        if not same:
+        if not same or not self._measurable():
             self._readings.clear()
             self._fix = self._last_fit = None
+
+    def _measurable(self) -> bool:
+        """Is the throat at least as wide on the map as the robot? Where the map has
+        narrowed the gap below that, its jambs' faces are not where the real ones are,
+        and a fit of ranges to them came out 4-8 cm off (bench-motion replays with the
+        map's throat, ``benchmarks/jamb_fix.py --mapped``): no fix there."""
+        return self.throat is not None and self.throat.half_width_m >= self.min_half_width_m
 
     def _near(self, along: float, across: float) -> bool:
         c = self.config
@@ -393,7 +416,7 @@ class JambFix:
         of the estimate then. Taken on the approach only: facing along the axis within
         max_heading_rad, from before_m out to min_depth_m before the middle."""
         t = self.throat
-        if t is None or name not in self.mounts or pose is None:
+        if t is None or name not in self.mounts or pose is None or not self._measurable():
             return
         along, across, psi = axis_frame(t, *pose)
         c = self.config
@@ -403,7 +426,15 @@ class JambFix:
         r = float(range_m)
         if not (math.isfinite(r) and 0.0 < r <= c.before_m):
             return                          # no echo, or from farther than a jamb can be
+        # one range per sonar and place: a robot standing to look (a probe) would fill
+        # the window from one pose, where the half width the map gives decides the shift
+        last = next((p for n, _, p in reversed(self._readings) if n == name), None)
+        if last is not None and math.dist(last[:2], pose[:2]) < SAME_PLACE_M:
+            return
         self._readings.append((name, r, tuple(pose)))
+        alongs = [axis_frame(t, *p)[0] for _, _, p in self._readings]
+        if max(alongs) - min(alongs) < MIN_SPAN_M:
+            return                          # from about one place: the half width decides
         fit = corner_fix(self._readings, t, self.mounts, c.max_fix_m,
                          self._fix if self._fix is not None else self._last_fit)
         if fit is None or fit[2] < c.min_readings or fit[3] > c.max_rms_m:
