@@ -1033,6 +1033,29 @@ def test_blocked_on_probe_plans_max_probes_times_ends_unreachable(report):
     assert p.probe_marks == [] and p.probes == 0
 
 
+def test_a_probe_stopped_far_short_of_its_crossing_leaves_no_probe_mark():
+    # the controller stopped the robot 1.4 m before the wall (something the map found
+    # on the way): it did not look at the crossing, so the crossing is not marked and
+    # the next probe may cross there again (a bench-motion mark 2.05 m ahead of the
+    # robot sat in the passage's middle and closed it for the goal)
+    occ = walled()
+    p, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5),
+                 config=PlannerConfig(min_replan_period_s=0.0))
+    first = crossing(u.path, 1.95, 2.05)[0, 1]
+    p.update_pose(0.5, 1.5, 0.0, 1.0)
+    p.on_controller_status(f'BLOCKED goal={end_of(u.path)}', 4.0)
+    u = p.step(4.0)
+    assert p.probe_marks == []
+    assert 'no probe mark' in u.message and 'probe_mark_reach_m' in u.message
+    assert u.status.endswith('probe=1')
+    assert crossing(u.path, 1.95, 2.05)[0, 1] == pytest.approx(first)
+    # from 0.3 m (in front of the wall's inflation) the same report marks it
+    p.update_pose(*stop_before_obstacle(u.path, occ), 0.0, 5.0)
+    p.on_controller_status(f'BLOCKED goal={end_of(u.path)}', 8.0)
+    p.step(8.0)
+    assert len(p.probe_marks) == 1
+
+
 def test_a_gap_reopened_beside_a_probe_mark_stays_open_to_the_next_probe():
     occ = walled()
     p, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5),

@@ -72,6 +72,8 @@ DESCRIPTIONS = {
     'goal_confirm_m': 'a blocked goal farther than this from the robot is probed, not '
                       'given up (a sonar arc seen from afar smears legs over it)',
     'probe_mark_radius_m': 'occupied cells this near a probe mark are confirmed, not probed again',
+    'probe_mark_reach_m': 'a probe mark goes only on believed-occupied cells this near the '
+                          'robot when the controller stopped it (nearer: it looked at them)',
     'probe_commit_m': 'a robot this near a probe crossing finishes looking before it takes '
                       'a strict plan longer than the probe path\'s rest by more than this '
                       '(0: off)',

@@ -111,7 +111,9 @@ ahead some seconds.
    stood in front of the cells long enough to look (the mapper had ~3 s of sonar at
    close range, the side sonars some 0.15 m along the wall either way): a probe mark
    goes on the first believed-occupied cell along the probe path ahead of the robot,
-   and the planner plans again (strict, then probe). A probe mark confirms the cells
+   and the planner plans again (strict, then probe); none where that cell lies
+   farther than ``probe_mark_reach_m`` from the robot (it stopped short, for something
+   else, and did not look at the crossing from close range). A probe mark confirms the cells
    within ``probe_mark_radius_m`` of it that the map still holds occupied: they are
    grown by radius + margin like any obstacle and not relaxed, so the next probe keeps
    the robot's centre that far from them while crossing (0.335 m along a solid wall
@@ -232,6 +234,8 @@ class PlannerConfig:
     goal_confirm_m: float = 1.0         # a blocked goal farther than this is probed too
     probe_mark_radius_m: float = 0.15   # looked-at wall: its occupied cells this near a
                                         # probe mark are confirmed (no later probe crosses)
+    probe_mark_reach_m: float = 0.8     # a probe mark only this near the robot: a stop
+                                        # farther from the cells was no look at them
     probe_commit_m: float = 0.6         # a robot this near a probe's crossing finishes
                                         # looking before it takes a strict plan longer
                                         # than the probe's rest by more than this (the
@@ -244,7 +248,7 @@ class PlannerConfig:
             _check(name, getattr(self, name), 'finite and > 0', lambda v: v > 0)
         for name in ('start_snap_m', 'goal_snap_m', 'mark_radius_m', 'mark_lifetime_s',
                      'min_replan_period_s', 'probe_mark_radius_m', 'probe_commit_m',
-                     'goal_confirm_m',
+                     'probe_mark_reach_m', 'goal_confirm_m',
                      'path_hysteresis_m', 'max_goal_time_s', 'goal_time_base_s',
                      'goal_time_per_m_s'):
             _check(name, getattr(self, name), 'finite and >= 0', lambda v: v >= 0)
@@ -953,6 +957,13 @@ class GoalPlanner:
         point = self._probe_target(now)
         if point is None:
             return 'probe looked at, but no believed-occupied cell lies ahead: no probe mark'
+        reach = math.dist(point, self.pose[:2]) if self.pose is not None else math.inf
+        if reach > self.config.probe_mark_reach_m:
+            # stopped short of the crossing (by a wall the map found on the way, or a
+            # contact): its sonars looked at something else. A bench-motion mark 2.05 m
+            # ahead sat in the passage's middle and closed it for the goal (timeout)
+            return (f'the robot stopped {reach:.2f} m before the probe\'s believed-occupied '
+                    f'cells, farther than probe_mark_reach_m: no probe mark')
         self._probe_marks.append(point)
         self._probe_cache_key = self._probe_cache = None
         d = math.dist(point, self.pose[:2]) if self.pose is not None else math.nan
