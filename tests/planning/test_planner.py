@@ -1056,6 +1056,28 @@ def test_a_probe_stopped_far_short_of_its_crossing_leaves_no_probe_mark():
     assert len(p.probe_marks) == 1
 
 
+def test_a_gap_mapped_narrow_at_its_jambs_gets_one_jamb_mark_not_two():
+    # the line through the gap is free on the map, but the arcs narrowed it to 0.30 m
+    # at its jambs: held in the mouth, the first BLOCKED marks a jamb (the next probe
+    # looks from beside it); the other jamb holding it again is not marked, or the two
+    # marks close the passage for the goal (bench-motion timeouts, never across)
+    occ = walled()
+    occ[26:32, 39:41] = 0                   # y 1.30 .. 1.60, 6 cells
+    p, u = ready(occ, pose=(0.5, 1.45, 0.0), goal=(3.5, 1.45),
+                 config=PlannerConfig(min_replan_period_s=0.0))
+    assert u.status.endswith('probe=1')
+    t = 0.0
+    for k in range(3):
+        t += 4.0
+        p.update_pose(1.62, float(crossing(u.path, 1.6, 1.65)[0, 1]), 0.0, t - 0.5)
+        p.on_controller_status(f'BLOCKED goal={end_of(u.path)}', t)
+        u = p.step(t)
+        assert u.status.endswith('probe=1'), k
+        assert 1.30 < crossing(u.path, 1.95, 2.05)[0, 1] < 1.60, k   # still the gap
+    assert len(p.probe_marks) == 1
+    assert 'no second mark there' in u.message
+
+
 def test_a_gap_reopened_beside_a_probe_mark_stays_open_to_the_next_probe():
     occ = walled()
     p, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5),

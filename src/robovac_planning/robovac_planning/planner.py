@@ -113,7 +113,10 @@ ahead some seconds.
    goes on the first believed-occupied cell along the probe path ahead of the robot,
    and the planner plans again (strict, then probe); none where that cell lies
    farther than ``probe_mark_reach_m`` from the robot (it stopped short, for something
-   else, and did not look at the crossing from close range). A probe mark confirms the cells
+   else, and did not look at the crossing from close range), and none on a jamb of a
+   gap whose line is open when its other jamb was marked so before (the map narrowed
+   the gap at its edges, where the front cone does not look from the mouth: the two
+   marks closed the passage for the goal). A probe mark confirms the cells
    within ``probe_mark_radius_m`` of it that the map still holds occupied: they are
    grown by radius + margin like any obstacle and not relaxed, so the next probe keeps
    the robot's centre that far from them while crossing (0.335 m along a solid wall
@@ -420,6 +423,8 @@ class GoalPlanner:
         self._track: deque = deque(maxlen=TRACK_POINTS)    # where the robot's centre went
         self.probing = False                    # the current path is a probe plan
         self._probe_marks: list[tuple[float, float]] = []    # of this goal
+        self._jamb_marks: list[tuple[float, float]] = []     # ... those on a jamb beside
+        #                                                      an open line (_mark_probe)
         self._probe_recheck = False             # a new map: try the strict plan again
         self._probe_crossing: np.ndarray | None = None  # (k, 2) its believed-occupied cells
         self._probe_strict = None       # (cost, geometry) of the strict grid then
@@ -443,6 +448,7 @@ class GoalPlanner:
         self._pending_exploring = False
         self._revealed = set()
         self.probing = self._probe_recheck = False
+        self._jamb_marks = []
         if self._probe_marks:
             self._probe_marks = []
             self._probe_cache_key = self._probe_cache = None
@@ -954,9 +960,18 @@ class GoalPlanner:
         """The controller held the robot in front of the probe path's believed-occupied
         cells: mark the first of them ahead of the robot (a probe mark) so that the next
         probe crosses elsewhere. Returns a note for the log."""
-        point = self._probe_target(now)
+        point, on_line = self._probe_target(now)
         if point is None:
             return 'probe looked at, but no believed-occupied cell lies ahead: no probe mark'
+        pair = 2.0 * (self.config.cspace.inflation_radius_m + THROAT_SLACK_M)
+        if not on_line and any(math.dist(point, m) <= pair for m in self._jamb_marks):
+            # the line through a gap is open and its other jamb holds the robot: the map
+            # narrowed the gap at its edges, which the front cone cannot see from the
+            # mouth. A mark on this second jamb closed the passage for the goal (three
+            # bench-motion timeouts); looking on, from where the last mark moved the
+            # next probe, is what opened it in the runs that crossed
+            return ('a jamb of a throat whose other jamb is marked holds the robot, the line '
+                    'through it open: no second mark there, looking on')
         reach = math.dist(point, self.pose[:2]) if self.pose is not None else math.inf
         if reach > self.config.probe_mark_reach_m:
             # stopped short of the crossing (by a wall the map found on the way, or a
@@ -965,18 +980,21 @@ class GoalPlanner:
             return (f'the robot stopped {reach:.2f} m before the probe\'s believed-occupied '
                     f'cells, farther than probe_mark_reach_m: no probe mark')
         self._probe_marks.append(point)
+        if not on_line:
+            self._jamb_marks.append(point)
         self._probe_cache_key = self._probe_cache = None
         d = math.dist(point, self.pose[:2]) if self.pose is not None else math.nan
         return (f'probe mark {len(self._probe_marks)} at {_xy(point)}, {d:.2f} m ahead of '
                 'the robot (still believed occupied after looking)')
 
-    def _probe_target(self, now: float) -> tuple[float, float] | None:
-        """The first cell along the rest of the probe path (from the robot on) that the
-        map holds occupied; failing that (the cells on the line reopened, but a jamb
-        beside it still stops the robot) the occupied cell nearest to the first path cell
-        the map's inflation closes. None when the path ahead crosses neither."""
+    def _probe_target(self, now: float) -> tuple:
+        """(point, on_line): the first cell along the rest of the probe path (from the
+        robot on) that the map holds occupied (on_line True); failing that (the cells on
+        the line reopened, but a jamb beside it still stops the robot) the occupied cell
+        nearest to the first path cell the map's inflation closes (False). (None, False)
+        when the path ahead crosses neither."""
         if self.path is None or self.pose is None or self._occupancy is None:
-            return None
+            return None, False
         robot = self.pose[:2]
         cspace, _ = self._cspace((robot, self.goal), now)
         occ = self._cache_occ
@@ -992,7 +1010,7 @@ class GoalPlanner:
                 occupied[sl][disc] = False
         for c in cells:
             if occupied[c]:
-                return geo.cell_to_world(*c)
+                return geo.cell_to_world(*c), True
         radius = self.config.cspace.inflation_radius_m
         for c in cells:
             if cspace.best_clearance_m[c] >= radius - 1e-9:
@@ -1003,8 +1021,8 @@ class GoalPlanner:
             yy, xx = np.nonzero(occupied[y0:y1, x0:x1])
             if len(yy):
                 k = int(np.argmin(np.hypot(yy + y0 - c[0], xx + x0 - c[1])))
-                return geo.cell_to_world(int(yy[k] + y0), int(xx[k] + x0))
-        return None
+                return geo.cell_to_world(int(yy[k] + y0), int(xx[k] + x0)), False
+        return None, False
 
     def _probe_grid(self, points, now: float) -> tuple[np.ndarray, np.ndarray]:
         """The relaxed cost grid of a probe plan on the planning grid of ``points``, and
