@@ -114,7 +114,7 @@ ahead some seconds.
    and the planner plans again (strict, then probe); none where that cell lies
    farther than ``probe_mark_reach_m`` from the robot (it stopped short, for something
    else, and did not look at the crossing from close range), and none on a jamb of a
-   gap whose line is open when its other jamb was marked so before (the map narrowed
+   gap whose line is open when a mark was made at that gap before (the map narrowed
    the gap at its edges, where the front cone does not look from the mouth: the two
    marks closed the passage for the goal). A probe mark confirms the cells
    within ``probe_mark_radius_m`` of it that the map still holds occupied: they are
@@ -423,8 +423,6 @@ class GoalPlanner:
         self._track: deque = deque(maxlen=TRACK_POINTS)    # where the robot's centre went
         self.probing = False                    # the current path is a probe plan
         self._probe_marks: list[tuple[float, float]] = []    # of this goal
-        self._jamb_marks: list[tuple[float, float]] = []     # ... those on a jamb beside
-        #                                                      an open line (_mark_probe)
         self._probe_recheck = False             # a new map: try the strict plan again
         self._probe_crossing: np.ndarray | None = None  # (k, 2) its believed-occupied cells
         self._probe_strict = None       # (cost, geometry) of the strict grid then
@@ -448,7 +446,6 @@ class GoalPlanner:
         self._pending_exploring = False
         self._revealed = set()
         self.probing = self._probe_recheck = False
-        self._jamb_marks = []
         if self._probe_marks:
             self._probe_marks = []
             self._probe_cache_key = self._probe_cache = None
@@ -964,14 +961,15 @@ class GoalPlanner:
         if point is None:
             return 'probe looked at, but no believed-occupied cell lies ahead: no probe mark'
         pair = 2.0 * (self.config.cspace.inflation_radius_m + THROAT_SLACK_M)
-        if not on_line and any(math.dist(point, m) <= pair for m in self._jamb_marks):
-            # the line through a gap is open and its other jamb holds the robot: the map
-            # narrowed the gap at its edges, which the front cone cannot see from the
-            # mouth. A mark on this second jamb closed the passage for the goal (three
-            # bench-motion timeouts); looking on, from where the last mark moved the
-            # next probe, is what opened it in the runs that crossed
-            return ('a jamb of a throat whose other jamb is marked holds the robot, the line '
-                    'through it open: no second mark there, looking on')
+        if not on_line and any(math.dist(point, m) <= pair for m in self._probe_marks):
+            # the line through a gap is open and a jamb holds the robot, beside a mark
+            # made at this gap before: the map narrowed the gap at its edges, which the
+            # front cone cannot see from the mouth. A mark on the second jamb closed
+            # the passage for the goal (five bench-motion timeouts); looking on, from
+            # where the last mark moved the next probe, is what opened it in the runs
+            # that crossed
+            return ('a jamb beside an earlier probe mark holds the robot, the line through '
+                    'the gap open: no second mark there, looking on')
         reach = math.dist(point, self.pose[:2]) if self.pose is not None else math.inf
         if reach > self.config.probe_mark_reach_m:
             # stopped short of the crossing (by a wall the map found on the way, or a
@@ -980,8 +978,6 @@ class GoalPlanner:
             return (f'the robot stopped {reach:.2f} m before the probe\'s believed-occupied '
                     f'cells, farther than probe_mark_reach_m: no probe mark')
         self._probe_marks.append(point)
-        if not on_line:
-            self._jamb_marks.append(point)
         self._probe_cache_key = self._probe_cache = None
         d = math.dist(point, self.pose[:2]) if self.pose is not None else math.nan
         return (f'probe mark {len(self._probe_marks)} at {_xy(point)}, {d:.2f} m ahead of '
