@@ -1,7 +1,8 @@
 """How well the controller's jamb fix (crossing.JambFix) would have measured the
 estimate's lateral drift in recorded crossings of bench-motion's passage.
 
-    .venv/bin/python benchmarks/jamb_fix.py RUN_FOLDER [...] [--mapped] [half_width=0.20] [NAME=VALUE ...]
+    .venv/bin/python benchmarks/jamb_fix.py RUN_FOLDER [...] [--mapped] [half_width=0.20]
+                                                    [NAME=VALUE ...]
 
 RUN_FOLDERs are bench-motion runs of motion_passages (bag/, ground_truth.csv,
 estimate.csv). The passage's true throat (the inner wall's gap, x 2.95-3.05 m,
@@ -144,18 +145,20 @@ def main(argv=None) -> int:
         n_fix += with_fix
         r = np.array(rows) if rows else np.zeros((0, 2))
         err = np.abs(r[:, 0] - r[:, 1]) if len(r) else r
+        median = np.median(err) * 100 if len(r) else math.nan
         print(f'{run}: crossings {crossings}, with a fix {with_fix}; readings fixed '
-              f'{len(r)}, median |fix - right| {np.median(err) * 100 if len(r) else math.nan:.2f} cm')
+              f'{len(r)}, median |fix - right| {median:.2f} cm')
     r = np.array(all_rows) if all_rows else np.zeros((0, 2))
     given = "the map's throat" if mapped else f'half_width {half} m'
     print(f'\n{n_fix} of {n_cross} crossings had a fix 0.12-0.2 m before the middle '
           f'({given})')
     if len(r):
         err = np.abs(r[:, 0] - r[:, 1])
+        unfixed = np.abs(r[:, 1])
         print(f'{len(r)} readings with a fix: within 1 cm {np.mean(err <= 0.01):.2f}, within '
-              f'2 cm {np.mean(err <= 0.02):.2f}; mean lateral error {np.mean(np.abs(r[:, 1])) * 100:.2f} '
+              f'2 cm {np.mean(err <= 0.02):.2f}; mean lateral error {np.mean(unfixed) * 100:.2f} '
               f'cm without the fix, {np.mean(err) * 100:.2f} cm with it; more than 3 cm off '
-              f'{np.mean(err > 0.03):.3f} with it, {np.mean(np.abs(r[:, 1]) > 0.03):.3f} without')
+              f'{np.mean(err > 0.03):.3f} with it, {np.mean(unfixed > 0.03):.3f} without')
     return 0
 
 

@@ -47,8 +47,8 @@ controller then does two things there:
    the robot (half width 0.15 m for a real 0.215), beyond what its prior lets the fit
    reach. So a sonar's range from within SAME_PLACE_M of its last one is skipped, a fit
    needs ranges MIN_SPAN_M apart along the axis, and a throat the map makes narrower
-   than the robot gets no fix: 92 % within 2 cm, 2.5 % more than 3 cm off (4.7 %
-   without the fix on those readings), on fewer readings (1259 against 4350).
+   than the robot gets no fix: 90 % within 2 cm, 0.9 % more than 3 cm off (3.8 %
+   without the fix on those readings), on fewer readings (1316 against 4350).
 
 Pure numpy: no rclpy. The sonar mounts are ``safety.SonarMount``.
 """
