@@ -35,9 +35,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from lockstep_runs import bag_messages, read_ground_truth, to_odom
+from lockstep_runs import bag_messages, grid_of, read_ground_truth, to_odom
 from robovac_planning.crossing import CrossingConfig, JambFix, axis_frame
-from robovac_planning.config_space import CSpaceConfig, GridGeometry
+from robovac_planning.config_space import CSpaceConfig
 from robovac_planning.path_smoothing import THROAT_SLACK_M, Throat, find_throats
 from robovac_planning.safety import SafetyConfig
 from robovac_sim.evaluation import to_frame
@@ -67,10 +67,8 @@ def parse(args):
 def mapped_throats(grid, middle, east) -> dict:
     """The throat find_throats finds on the /map ``grid`` along a line through the
     passage's middle, each way (+1 east, -1 west; None where the map has none there)."""
-    info = grid.info
-    occupied = np.array(grid.data, dtype=np.int16).reshape(info.height, info.width) \
-        >= CSpaceConfig().occupied_threshold
-    geometry = GridGeometry(info.resolution, info.origin.position.x, info.origin.position.y)
+    occupancy, geometry = grid_of(grid)
+    occupied = occupancy >= CSpaceConfig().occupied_threshold
     reach = CSpaceConfig().inflation_radius_m + THROAT_SLACK_M
     out = {}
     for side in (+1, -1):

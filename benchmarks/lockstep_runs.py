@@ -258,6 +258,16 @@ def bag_messages(bag: Path, topics):
             yield conn.topic, t_ns, reader.deserialize(raw, conn.msgtype)
 
 
+def grid_of(msg):
+    """(occupancy, geometry) of a bagged nav_msgs/OccupancyGrid: the values as an int16
+    (height, width) array and the planner's GridGeometry of its cells."""
+    from robovac_planning.config_space import GridGeometry
+    info = msg.info
+    occupancy = np.array(msg.data, dtype=np.int16).reshape(info.height, info.width)
+    return occupancy, GridGeometry(info.resolution, info.origin.position.x,
+                                   info.origin.position.y)
+
+
 def read_ground_truth(folder: Path) -> np.ndarray:
     """Rows t, x, y, yaw of ground_truth.csv (world frame)."""
     return np.atleast_2d(np.loadtxt(folder / 'ground_truth.csv', delimiter=',', skiprows=1,

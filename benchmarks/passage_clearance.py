@@ -26,7 +26,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from lockstep_runs import bag_messages, read_ground_truth, to_odom
+from lockstep_runs import bag_messages, grid_of, read_ground_truth, to_odom
 from robovac_planning.config_space import (
     CSpaceConfig,
     GridGeometry,
@@ -57,9 +57,7 @@ def scan(folder: Path, box_world, every_map: bool, cspace=CSpaceConfig()) -> dic
     rows, last = [], None
     for _, _, m in bag_messages(folder / 'bag', ['/map']):
         t = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
-        info = m.info
-        occ = np.asarray(m.data, dtype=np.int8).reshape(info.height, info.width)
-        geo = GridGeometry(info.resolution, info.origin.position.x, info.origin.position.y)
+        occ, geo = grid_of(m)
         best = inflate(occ, geo, cspace).best_clearance_m
         sy, sx = box_cells(geo, occ.shape, box)
         value = crossing_clearance(best[sy, sx]) if sy.stop > sy.start and \

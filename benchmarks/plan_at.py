@@ -22,10 +22,9 @@ import dataclasses
 import sys
 from pathlib import Path
 
-import numpy as np
-from lockstep_runs import bag_messages, from_odom, read_ground_truth
+from lockstep_runs import bag_messages, from_odom, grid_of, read_ground_truth
 from robovac_planning.astar import Unreachable
-from robovac_planning.config_space import CSpaceConfig, GridGeometry
+from robovac_planning.config_space import CSpaceConfig
 from robovac_planning.planner import GoalPlanner, PlannerConfig
 from robovac_sim.evaluation import to_frame
 from robovac_sim.nodes.conversions import stamp_s, yaw_of
@@ -72,9 +71,7 @@ def inputs_at(bag: Path, t: float):
 def planner_at(config: PlannerConfig, grid, odom, goal_world, origin, t: float) -> GoalPlanner:
     """A fresh GoalPlanner holding the /map ``grid``, the /odometry/filtered ``odom``'s
     pose and the goal (world frame, moved into odom by ``origin``) at sim time t."""
-    info = grid.info
-    occupancy = np.array(grid.data, dtype=np.int16).reshape(info.height, info.width)
-    geometry = GridGeometry(info.resolution, info.origin.position.x, info.origin.position.y)
+    occupancy, geometry = grid_of(grid)
     pose = odom.pose.pose
     planner = GoalPlanner(config)
     planner.update_map(occupancy, geometry, t)

@@ -24,9 +24,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from lockstep_runs import bag_messages, from_odom, read_ground_truth
+from lockstep_runs import bag_messages, from_odom, grid_of, read_ground_truth
 from plan_at import config_with, inputs_at, planner_at
-from robovac_planning.config_space import GridGeometry
 from robovac_sim.nodes.conversions import stamp_s, yaw_of
 
 WALL_X = 3.0
@@ -60,10 +59,7 @@ def main(argv) -> int:
         if t > t1:
             break
         if topic == '/map':
-            info = msg.info
-            occupancy = np.array(msg.data, dtype=np.int16).reshape(info.height, info.width)
-            planner.update_map(occupancy, GridGeometry(info.resolution, info.origin.position.x,
-                                                       info.origin.position.y), t)
+            planner.update_map(*grid_of(msg), t)
         else:
             pose = msg.pose.pose
             planner.update_pose(pose.position.x, pose.position.y, yaw_of(pose.orientation),
