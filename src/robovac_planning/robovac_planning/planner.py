@@ -956,10 +956,19 @@ class GoalPlanner:
     def _mark_probe(self, now: float) -> str:
         """The controller held the robot in front of the probe path's believed-occupied
         cells: mark the first of them ahead of the robot (a probe mark) so that the next
-        probe crosses elsewhere. Returns a note for the log."""
+        probe crosses elsewhere; not where they lie beyond probe_mark_reach_m, nor on a
+        jamb beside an earlier mark of the goal with the line between open (module
+        docstring, step 3). Returns a note for the log."""
         point, on_line = self._probe_target(now)
-        if point is None:
+        if point is None:               # (also when there is no pose)
             return 'probe looked at, but no believed-occupied cell lies ahead: no probe mark'
+        reach = math.dist(point, self.pose[:2])
+        if reach > self.config.probe_mark_reach_m:
+            # stopped short of the crossing (by a wall the map found on the way, or a
+            # contact): its sonars looked at something else. A bench-motion mark 2.05 m
+            # ahead sat in the passage's middle and closed it for the goal (timeout)
+            return (f'the robot stopped {reach:.2f} m before the probe\'s believed-occupied '
+                    f'cells, farther than probe_mark_reach_m: no probe mark')
         pair = 2.0 * (self.config.cspace.inflation_radius_m + THROAT_SLACK_M)
         if not on_line and any(math.dist(point, m) <= pair for m in self._probe_marks):
             # the line through a gap is open and a jamb holds the robot, beside a mark
@@ -970,18 +979,10 @@ class GoalPlanner:
             # that crossed
             return ('a jamb beside an earlier probe mark holds the robot, the line through '
                     'the gap open: no second mark there, looking on')
-        reach = math.dist(point, self.pose[:2]) if self.pose is not None else math.inf
-        if reach > self.config.probe_mark_reach_m:
-            # stopped short of the crossing (by a wall the map found on the way, or a
-            # contact): its sonars looked at something else. A bench-motion mark 2.05 m
-            # ahead sat in the passage's middle and closed it for the goal (timeout)
-            return (f'the robot stopped {reach:.2f} m before the probe\'s believed-occupied '
-                    f'cells, farther than probe_mark_reach_m: no probe mark')
         self._probe_marks.append(point)
         self._probe_cache_key = self._probe_cache = None
-        d = math.dist(point, self.pose[:2]) if self.pose is not None else math.nan
-        return (f'probe mark {len(self._probe_marks)} at {_xy(point)}, {d:.2f} m ahead of '
-                'the robot (still believed occupied after looking)')
+        return (f'probe mark {len(self._probe_marks)} at {_xy(point)}, {reach:.2f} m ahead '
+                'of the robot (still believed occupied after looking)')
 
     def _probe_target(self, now: float) -> tuple:
         """(point, on_line): the first cell along the rest of the probe path (from the
