@@ -987,6 +987,34 @@ def test_a_plan_across_a_mapped_wall_stops_the_comfort_margin_short_of_it():
     assert PredictConfig().comfort_margin_m + 0.05 < rim_gap < 0.15, rim_gap
 
 
+@pytest.mark.parametrize('reach', [0.2, 0.6])
+def test_on_its_way_to_a_crossing_it_passes_what_the_plan_passes_then_stops_short(reach):
+    """A probe plan runs past a cell mapped 4 cm from the rim (a jamb's arc, as the map
+    drew it beside the approach to motion_passages' passage) to a wall it crosses 0.4 m
+    further on. With the comfort margin only within crossing_comfort_m (0.2 m) of the
+    crossing, the robot passes the cell on the plan's own margin and still stops more
+    than comfort_margin_m short of the wall. With the crossing's comfort margin over
+    the whole lookahead (0.6 m, the rule before) the check holds it in front of the
+    cell, BLOCKED, 0.7 m short of the wall: bench-motion motion_passages seed 1 at
+    78d8695 stood there for 27 s, six BLOCKED, until its probes were used up."""
+    cell = (1.0, 1.05, RADIUS + 0.04, RADIUS + 0.09)
+    wall = (1.6, 1.7, -1.0, 1.0)
+    predict = PredictConfig(crossing_comfort_m=reach)
+    loop = Loop(MotionController(MotionControllerConfig(predict=predict, motion=NO_LOOK.motion)),
+                Plant(noise=0.0))
+    loop.ctrl.set_map(blocks_map(cell, wall))
+    loop.ctrl.set_path([(0.0, 0.0), (2.5, 0.0)])
+    closest = closest_pass(loop, [cell], 40.0)
+    assert loop.out.status.startswith('BLOCKED'), loop.out.status
+    if reach < 0.5:
+        assert loop.plant.x > 1.2, loop.plant.x
+        assert closest > 0.025, closest             # past the cell on its own margin
+        assert wall[0] - (loop.plant.x + RADIUS) > predict.comfort_margin_m
+    else:
+        assert loop.plant.x < 0.95, loop.plant.x
+    assert loop.ctrl.collisions == 0
+
+
 @pytest.mark.parametrize('floor', [0.005, 0.02])
 def test_through_a_passage_the_map_leaves_a_centimetre_it_follows_the_plan(floor):
     """A passage 0.35 m wide in the map (1 cm of rim either side, as the planner's

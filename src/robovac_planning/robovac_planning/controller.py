@@ -60,6 +60,8 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from .collision_detector import CollisionDetector, CollisionDetectorConfig
 from .config_space import ConfigurationSpace, PlanningConfigError
 from .crossing import CrossingConfig, JambFix, axis_frame, line_up
@@ -112,6 +114,8 @@ class PredictConfig:
     comfort_margin_m: float = 0.05     # ... this one where the plan leaves room for it
     passage_margin_m: float = 0.005    # ... at least this one in a passage it threads
     narrow_lookahead_m: float = 0.6    # plan points this near the robot decide
+    crossing_comfort_m: float = 0.2    # ... but a crossing of the map's obstacles among
+    #                                    them only this near (see _margin_at)
     steer_max_rad: float = 0.5         # held in a tight spot: look for a clear heading
     #                                    this far either way (0: off), see _steer_clear
     steer_step_rad: float = 0.05
@@ -127,6 +131,10 @@ class PredictConfig:
         _check('predict.comfort_margin_m', self.comfort_margin_m, strict=False)
         _check('predict.passage_margin_m', self.passage_margin_m, strict=False)
         _check('predict.narrow_lookahead_m', self.narrow_lookahead_m, strict=False)
+        _check('predict.crossing_comfort_m', self.crossing_comfort_m, strict=False)
+        if self.crossing_comfort_m > self.narrow_lookahead_m:
+            raise PlanningConfigError('predict.crossing_comfort_m must be at most '
+                                      'predict.narrow_lookahead_m')
         _check('predict.steer_max_rad', self.steer_max_rad, strict=False)
         for name in ('steer_step_rad', 'steer_speed_m_s', 'steer_turn_rate_rad_s'):
             _check(f'predict.{name}', getattr(self, name))
@@ -488,7 +496,8 @@ class MotionController:
         self.impact = ImpactDetector(config.impact, config.motion.nominal_period_s)
         self.cspace: ConfigurationSpace | None = None
         self._path_points: list = []        # the followed plan, densified to ~one cell
-        self._path_clearance: list | None = None   # ... its clearance on the map it met
+        self._path_xy = np.zeros((0, 2))
+        self._path_clearance: np.ndarray | None = None   # ... its clearance on the map it met
         self.mode = IDLE
         self.goal: tuple | None = None
         self.goal_collisions = 0
@@ -887,14 +896,22 @@ class MotionController:
         obstacles than that, the plan's own rim clearance there less 1 cm (down to
         passage_margin_m). The plan's clearance is taken on the first map the controller holds
         while following it, so a wall that thickens as the robot nears a passage does
-        not relax the margin further. A plan that, within the lookahead, has a point
-        where the body does not fit (a probe plan's crossing of believed-occupied
-        cells, a wall mapped across the path) threads no passage there and relaxes
-        nothing: the robot stops comfort_margin_m in front of the cells, where it looks
-        (its approach, whose clearance falls towards the wall, would otherwise pass for
-        a passage). In a bench-motion run of motion_passages (seed 0) the robot probing
-        the pen stopped 2 cm from its corner, and the looks' turns on the spot, which
-        drift the centre by millimetres, took the rim to 5.5 mm of it.
+        not relax the margin further. A point of the plan where the body does not fit
+        (a probe plan's crossing of believed-occupied cells, a wall mapped across the
+        path) within crossing_comfort_m of the robot threads no passage and relaxes
+        nothing: the robot stops comfort_margin_m in front of the cells, where it looks.
+        Its approach, the plan's points within crossing_comfort_m of the crossing, whose
+        clearance falls towards the wall, is no passage either and relaxes nothing while
+        the robot is farther off. In a bench-motion run of motion_passages (seed 0) the
+        robot probing the pen stopped 2 cm from its corner, and the looks' turns on the
+        spot, which drift the centre by millimetres, took the rim to 5.5 mm of it.
+
+        A crossing farther off than crossing_comfort_m (but within the lookahead) leaves
+        the rest of the plan its own margin: in a bench-motion run (motion_passages seed
+        1, 78d8695) a probe's approach to the passage ran north along the inner wall
+        past a cell the map held 7 cm out from the jamb, 4 cm from the rim; the
+        passage's crossing 0.5 m ahead kept the 5 cm comfort margin, the check held the
+        robot there for 27 s (six BLOCKED, the probes used up) and the goal timed out.
 
         Why: margin_m (2 cm) is what a 0.43 m passage leaves a 0.33 m robot after the
         map has narrowed it, but the map's 5 cm cells and the estimate's few cm of drift
@@ -912,17 +929,23 @@ class MotionController:
         if p.comfort_margin_m <= p.margin_m or not self._path_points:
             return p.margin_m
         if self._path_clearance is None:
-            self._path_clearance = [clearance_at(self.cspace, x, y)
-                                    for x, y in self._path_points]
-        x, y = pose[0], pose[1]
-        reach = p.narrow_lookahead_m ** 2
+            self._path_xy = np.asarray(self._path_points, dtype=float)
+            self._path_clearance = np.array([clearance_at(self.cspace, x, y)
+                                             for x, y in self._path_points])
         radius = self.cspace.config.robot_radius_m
-        tightest = math.inf
-        for (px, py), c in zip(self._path_points, self._path_clearance):
-            if (px - x) ** 2 + (py - y) ** 2 <= reach:
-                if c < radius:
-                    return p.comfort_margin_m   # the plan crosses an obstacle: no passage
-                tightest = min(tightest, c)
+        away = np.hypot(self._path_xy[:, 0] - pose[0], self._path_xy[:, 1] - pose[1])
+        near = away <= p.narrow_lookahead_m
+        clear = self._path_clearance[near]
+        crossing = clear < radius
+        if crossing.any():
+            if away[near][crossing].min() <= p.crossing_comfort_m:
+                return p.comfort_margin_m   # in front of the crossing: no passage
+            pts = self._path_xy[near]
+            cross = pts[crossing]
+            gap = np.hypot(pts[:, None, 0] - cross[None, :, 0],
+                           pts[:, None, 1] - cross[None, :, 1]).min(axis=1)
+            clear = clear[gap > p.crossing_comfort_m]   # nor is the approach to it
+        tightest = float(clear.min()) if clear.size else math.inf
         return min(p.comfort_margin_m,
                    max(p.passage_margin_m, tightest - radius - NARROW_SLACK_M))
 

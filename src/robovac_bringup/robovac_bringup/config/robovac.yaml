@@ -222,6 +222,7 @@ pid_controller:
       comfort_margin_m: 0.05      # the margin wherever the plan leaves room for it
       passage_margin_m: 0.005     # the least margin in a passage the plan threads
       narrow_lookahead_m: 0.6     # plan points this near say if the robot is in a passage
+      crossing_comfort_m: 0.2     # ... but a crossing of the map's obstacles only this near
       steer_max_rad: 0.5          # held within comfort_margin_m of the map: a clear heading
       steer_step_rad: 0.05        #   this near (0: off), searched in these steps,
       steer_speed_m_s: 0.08       #   crept along at this speed
