@@ -1160,6 +1160,36 @@ def test_a_long_detour_through_unknown_cells_is_probed_first():
     assert p.step(1.0) is None and p.probing
 
 
+@pytest.mark.parametrize('near', [True, False])
+def test_a_probe_the_map_interrupts_at_its_crossing_gives_way_only_to_a_cheaper_plan(near):
+    """A probe across the long wall (probe_detour_factor 3.3: the strict detour costs
+    3.46 times as much), then a new map with a box on its floor beyond the wall
+    (path_blocked, away from the crossing): going round it makes the probe dearer, so
+    that a fresh decision takes the detour (3.14 times, under the factor). With the
+    robot 0.4 m from the crossing the probe is kept, as a new map keeps it
+    (_strict_while_probing): the detour still costs more. 1.5 m away (farther than
+    probe_commit_m) it is a fresh decision. In bench-motion (motion_passages seed 1,
+    5fa0121) such a replan at the passage's mouth took a detour out through the unknown
+    beyond the room's wall, and the goal timed out."""
+    occ = long_wall()
+    p, u = ready(occ, goal=(3.5, 1.5),
+                 config=PlannerConfig(probe_detour_factor=3.3, min_replan_period_s=0.0))
+    assert u.status.endswith('probe=1')
+    p.update_pose(*((1.6, 1.5) if near else (0.5, 1.5)), 0.0, 1.0)
+    p.step(1.0)
+    occ[10:50, 52:54] = OCCUPIED            # a box at x 2.6..2.7, y 0.5..2.5
+    p.update_map(occ, GEO, 2.0)
+    assert p.needs_replan(2.0) == 'path_blocked'
+    u = p.step(2.0)
+    if near:
+        assert u.status.endswith('probe=1') and p.probing
+        assert p.last_result.detour_cost > 3.0 * p.last_result.cost
+        assert len(crossing(u.path, 1.95, 2.05)) and u.path[:, 1].max() < 3.0  # across
+    else:
+        assert u.status.endswith('probe=0') and not p.probing
+        assert u.path[:, 1].max() > 9.5                 # round the wall's end
+
+
 def test_a_short_detour_is_not_probed():
     occ = long_wall()
     occ[100:198, 2:-2] = 0                  # all seen: free floor round the wall's end

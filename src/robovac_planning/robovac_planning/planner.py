@@ -604,7 +604,8 @@ class GoalPlanner:
             return Update(self.status_line(), EMPTY_PATH if stop else None)
         return None
 
-    def plan(self, start=None, now: float = 0.0, allow_probe: bool = False) -> PlanResult:
+    def plan(self, start=None, now: float = 0.0, allow_probe: bool = False,
+             detour_factor: float | None = None) -> PlanResult:
         """Plan from ``start`` (x, y), default the latest pose, to the goal on the latest
         map; the result becomes the current path. Raises astar.Unreachable (reason
         start_blocked, goal_blocked, no_path or goal_outside), PlanningConfigError when
@@ -613,9 +614,10 @@ class GoalPlanner:
         means that even the relaxed grid does not connect start and goal. With
         ``allow_probe``, a goal the strict grid connects is searched on the relaxed grid
         too (whose floor costs the same), and the probe plan wins when the strict plan
-        costs more than ``probe_detour_factor`` times as much: a long detour through
-        unknown cells round a wall that may hide a passage the sonars closed."""
-        res, crossing = self._search(start, now, allow_probe)
+        costs more than ``probe_detour_factor`` (or ``detour_factor``) times as much: a
+        long detour through unknown cells round a wall that may hide a passage the
+        sonars closed."""
+        res, crossing = self._search(start, now, allow_probe, detour_factor)
         self._commit(res, crossing)
         return res
 
@@ -630,11 +632,13 @@ class GoalPlanner:
             cspace = self._cache[0]
             self._probe_strict = (cspace.cost, cspace.geometry)
 
-    def _search(self, start, now: float, allow_probe: bool) -> tuple[PlanResult, list]:
+    def _search(self, start, now: float, allow_probe: bool,
+                detour_factor: float | None = None) -> tuple[PlanResult, list]:
         """plan's search, leaving the current path alone: the result and the probe
         crossing's points."""
         t0 = time.perf_counter()
         cfg = self.config
+        factor = cfg.probe_detour_factor if detour_factor is None else detour_factor
         if self.goal is None or self._occupancy is None:
             raise PlanningConfigError('plan needs a goal and a map')
         if start is None:
@@ -694,11 +698,10 @@ class GoalPlanner:
             # no probe plan costs less than the straight line on the cheapest floor:
             # a strict plan within the factor of that is kept without the second search
             cheapest = min(cfg.cspace.free_cost, cfg.cspace.unknown_cost)
-            if allow_probe and result.cost > (cfg.probe_detour_factor * cheapest
-                                              * math.dist(s_cell, g_cell)):
+            if allow_probe and result.cost > factor * cheapest * math.dist(s_cell, g_cell):
                 relaxed, _ = self._probe_grid((start, goal), now)
                 looked = astar_plan(relaxed, s_cell, g_cell, cfg.search_factor)
-                if result.cost > cfg.probe_detour_factor * looked.cost:
+                if result.cost > factor * looked.cost:
                     detour = float(result.cost) * geo.resolution
                     result, cost, probe = looked, relaxed, True
         if probe:
@@ -868,8 +871,18 @@ class GoalPlanner:
         if self.probing and reason in PROBE_LOOKED and self.path is not None:
             notes.append(self._mark_probe(now))
         allow_probe = self.probes < self.config.max_probes
+        # A probe the map interrupted before its look (path_blocked, deviation) while
+        # the robot is at its crossing gives way only to a cheaper strict plan, as on a
+        # new map (_strict_while_probing): no flapping. In a bench-motion run
+        # (motion_passages seed 1, 5fa0121) a new map blocked the probe's floor stretch
+        # with the robot 0.45 m from the passage's middle; the fresh decision took the
+        # strict plan round the inner wall and out through the unknown beyond the
+        # room's north wall, which cost 1.26 times the probe (under
+        # probe_detour_factor), and the goal timed out exploring up there.
+        keep = (self.probing and reason not in PROBE_LOOKED and self.path is not None
+                and self._looking_at_crossing())
         try:
-            r = self.plan(now=now, allow_probe=allow_probe)
+            r = self.plan(now=now, allow_probe=allow_probe, detour_factor=1.0 if keep else None)
         except Unreachable as err:
             self.state, self.reason = UNREACHABLE, err.reason
             self.path = None
