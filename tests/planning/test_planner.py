@@ -1188,6 +1188,8 @@ def test_a_probe_the_map_interrupts_at_its_crossing_gives_way_only_to_a_cheaper_
     else:
         assert u.status.endswith('probe=0') and not p.probing
         assert u.path[:, 1].max() > 9.5                 # round the wall's end
+    with pytest.raises(PlanningConfigError, match='detour_factor'):
+        p.plan(now=3.0, allow_probe=True, detour_factor=0.5)
 
 
 def test_a_short_detour_is_not_probed():

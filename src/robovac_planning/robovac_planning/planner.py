@@ -106,7 +106,9 @@ ahead some seconds.
    the wall. In
    bench-motion runs such a switch took the robot from the passage's mouth back to
    walls it had been stopped at, twice in one goal. A new map blocks a probe path only
-   where it closes cells away from the planned crossing ('path_blocked').
+   where it closes cells away from the planned crossing ('path_blocked'); that replan,
+   with the robot within ``probe_commit_m`` of the crossing, takes a strict plan only
+   where it costs less than the probe plan (``detour_factor`` 1), as a new map would.
 3. When the controller reports BLOCKED or COLLISION for a probe plan, the robot has
    stood in front of the cells long enough to look (the mapper had ~3 s of sonar at
    close range, the side sonars some 0.15 m along the wall either way): a probe mark
@@ -639,6 +641,8 @@ class GoalPlanner:
         t0 = time.perf_counter()
         cfg = self.config
         factor = cfg.probe_detour_factor if detour_factor is None else detour_factor
+        if not (isinstance(factor, (int, float)) and factor >= 1.0):
+            raise PlanningConfigError(f'detour_factor must be >= 1 (inf: off), got {factor!r}')
         if self.goal is None or self._occupancy is None:
             raise PlanningConfigError('plan needs a goal and a map')
         if start is None:
