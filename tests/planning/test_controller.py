@@ -250,6 +250,34 @@ def test_predictive_check_stops_short_of_a_map_wall_looks_then_blocked():
     assert out.status == 'FOLLOWING goal=2.500,0.000' and out.cmd[0] > 0.0
 
 
+@pytest.mark.parametrize('backoff', [0.05, 0.0])
+def test_a_look_that_begins_with_an_echo_at_the_rim_backs_off_first(backoff):
+    """Held in front of the map's wall, the centre sonar reading 2 cm (an echo at
+    most 3.5 cm from the rim, across the cone): the look first backs straight off,
+    look_backoff_m here since the reading stays, then turns both ways from there.
+    Turning on the spot drifts the centre by millimetres, and in bench-motion a look
+    begun 6 mm from the sofa's corner (the estimate 12 cm off) touched it. Off
+    (look_backoff_m 0), it turns where it stands."""
+    motion = MotionConfig(look_backoff_m=backoff)
+    loop = Loop(MotionController(MotionControllerConfig(motion=motion)), Plant(noise=0.0))
+    loop.ctrl.set_map(wall_map(2.0))
+    loop.ctrl.set_path([(0.0, 0.0), (2.5, 0.0)])
+    loop.run(30.0, until=lambda o: o.cmd[0] == 0.0 and o.request[0] > 0.0)
+    loop.sonar['center'] = 0.02                    # the predictive check holds it; look soon
+    held_at = loop.plant.x
+    loop.run(10.0, until=lambda o: 'look' in o.reasons)
+    back = [o for o in loop.log if 'look:back' in o.reasons]
+    if backoff:
+        assert back and all(o.cmd[0] < 0.0 and o.cmd[1] == 0.0 for o in back)
+        assert 0.03 < held_at - loop.plant.x < 0.07, held_at - loop.plant.x
+    else:
+        assert not back and abs(held_at - loop.plant.x) < 0.01
+    loop.run(10.0, until=lambda o: 'look' not in o.reasons)
+    turned = [o.cmd[1] for o in loop.log if 'look' in o.reasons]
+    assert max(turned) > 0.3 and min(turned) < -0.3
+    assert loop.ctrl.collisions == 0
+
+
 NO_LOOK = MotionControllerConfig(motion=MotionConfig(look_after_s=0.0))
 
 

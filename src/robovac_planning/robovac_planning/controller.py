@@ -214,6 +214,9 @@ class MotionConfig:
     look_rate_rad_s: float = 0.8       # ... at most this fast
     look_dwell_s: float = 0.5          # ... standing this long at each side
     look_again_m: float = 0.1          # look again only this far from the last look
+    look_clearance_m: float = 0.04     # an echo nearer the rim than this when a look
+                                       # begins: first back straight off ...
+    look_backoff_m: float = 0.05       # ... until it is not, or at most this far (0: off)
     drop_retreat_m: float = 0.10       # held by a drop ahead while following: reverse
                                        # this far, once per plan (0: never), see
                                        # MotionController
@@ -227,6 +230,8 @@ class MotionConfig:
                      'look_rate_rad_s', 'look_dwell_s', 'look_again_m'):
             _check(f'motion.{name}', getattr(self, name))
         _check('motion.look_after_s', self.look_after_s, strict=False)
+        _check('motion.look_clearance_m', self.look_clearance_m, strict=False)
+        _check('motion.look_backoff_m', self.look_backoff_m, strict=False)
         _check('motion.drop_retreat_m', self.drop_retreat_m, strict=False)
         _check('motion.drop_retreat_after_s', self.drop_retreat_after_s, strict=False)
         _check('motion.standstill_every_s', self.standstill_every_s, strict=False)
@@ -418,12 +423,13 @@ class ImpactDetector:
 class _Look:
     """A look in progress: the heading it turns about, the side it is at (0, 1, 2:
     +angle, -angle, back), since when it has stood there (None: still turning), and
-    when it began."""
+    when it began; while it backs off first, where that began."""
 
     base: float
     started: float
     step: int = 0
     dwell_since: float | None = None
+    back_from: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -656,8 +662,8 @@ class MotionController:
             request, source = self._retreat_request(now, pose if pose_ok else None)
             reasons.append('retreat:drop')
         elif look is not None:
-            request, source = (0.0, look), 'look'
-            reasons.append('look')
+            request, source = look, 'look'
+            reasons.append('look:back' if look[0] < 0.0 else 'look')
         elif self.mode == FOLLOWING:
             if pose_ok and self._pause_due(now):
                 # the PID is not stepped: its integrals must not wind up while held
@@ -782,13 +788,15 @@ class MotionController:
         if self._looked_at is not None and \
                 math.dist(self._looked_at, pose[:2]) < m.look_again_m:
             return
-        self._look = _Look(base=pose[2], started=now)
+        back = m.look_backoff_m > 0.0 and self.safety.nearest_echo_m(now) < m.look_clearance_m
+        self._look = _Look(base=pose[2], started=now,
+                           back_from=(pose[0], pose[1]) if back else None)
         self._looked_at = (pose[0], pose[1])
         self._held_forward_since = None
         self.looks += 1
 
-    def _look_request(self, now: float, pose) -> float | None:
-        """The turn rate of the look, None when there is none (or it just ended).
+    def _look_request(self, now: float, pose) -> tuple | None:
+        """The (v, omega) of the look, None when there is none (or it just ended).
 
         A sonar's cone sees only +-15 degrees about its axis, so a robot held in front
         of a gap the map believes closed sees neither of its edges: from the middle of
@@ -797,11 +805,26 @@ class MotionController:
         seconds of standing there (a still sonar's readings weigh 1/k, mapper.py) left
         them closed. Turning look_angle_rad each way on the spot sweeps the centre cone
         across them with the long echo from beyond the gap. Turning on the spot is free
-        of the predictive check (a round robot's rim comes no nearer to anything)."""
+        of the predictive check (a round robot's rim comes no nearer to anything).
+
+        But its centre drifts by millimetres as it turns, so a look that begins with
+        an echo nearer the rim than look_clearance_m first backs straight off (at
+        backoff_speed_m_s) until none is, or look_backoff_m. Why: in a bench-motion run
+        (living_room seed 0, 25b47d6) the robot seeking the goal inside the sofa, its
+        estimate 12 cm off, stopped with its rim 6 mm from the sofa's corner, which lay
+        between the centre and right cones (the centre sonar read the sofa's face
+        3.3 cm off); the look's turns touched it, and the turn onto the next plan
+        touched it again."""
         look = self._look
         if look is None:
             return None
         m = self.config.motion
+        if look.back_from is not None:
+            if (self.safety.nearest_echo_m(now) < m.look_clearance_m
+                    and math.dist(look.back_from, pose[:2]) < m.look_backoff_m
+                    and now - look.started < 2.0 * m.look_backoff_m / m.backoff_speed_m_s):
+                return (-m.backoff_speed_m_s, 0.0)
+            look.back_from, look.base, look.started = None, pose[2], now
         targets = (m.look_angle_rad, -m.look_angle_rad, 0.0)
         budget = 3.0 * (4.0 * m.look_angle_rad / m.look_rate_rad_s + 3.0 * m.look_dwell_s)
         if now - look.started > budget:     # a turn that never arrives: give up
@@ -810,10 +833,10 @@ class MotionController:
             if look.dwell_since is None:
                 err = math.remainder(look.base + targets[look.step] - pose[2], math.tau)
                 if abs(err) > 0.05:
-                    return max(-m.look_rate_rad_s, min(m.look_rate_rad_s, 2.0 * err))
+                    return (0.0, max(-m.look_rate_rad_s, min(m.look_rate_rad_s, 2.0 * err)))
                 look.dwell_since = now
             if now - look.dwell_since < m.look_dwell_s:
-                return 0.0
+                return (0.0, 0.0)
             look.step, look.dwell_since = look.step + 1, None
         self._look = None
         self.position.reset_derivatives()

@@ -480,6 +480,28 @@ class SafetyLayer:
                                       f'{sorted(self.config.cliffs)}')
         self._cliff[name] = (range_m, float(stamp_s))
 
+    def nearest_echo_m(self, now_s: float) -> float:
+        """How near the rim the nearest echo may lie: of the fresh sonar readings, the
+        nearest point of each one's arc (the echo may have come from anywhere across
+        the cone), and the echo memory's points, their distance from the centre less
+        robot_radius_m. inf when nothing is heard."""
+        now = float(now_s)
+        c = self.config
+        nearest = math.inf
+        for name, (r, stamp) in self._sonar.items():
+            if not (math.isfinite(r) and now - stamp <= c.sensor_timeout_s):
+                continue
+            mount = c.sonars[name]
+            if r >= mount.max_range:
+                continue
+            arc = _sonar_arc(mount, max(r, mount.min_range), c.cone_samples)
+            nearest = min(nearest, float(np.hypot(arc[:, 0], arc[:, 1]).min()))
+        if c.echo_memory_s > 0.0:
+            pts = self.memory.points_in_base(now)
+            if len(pts):
+                nearest = min(nearest, float(np.hypot(pts[:, 0], pts[:, 1]).min()))
+        return nearest - c.robot_radius_m
+
     def filter(self, v: float, omega: float, now_s: float) -> SafetyDecision:
         now = float(now_s)
         if not math.isfinite(now):

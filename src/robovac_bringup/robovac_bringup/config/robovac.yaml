@@ -199,6 +199,8 @@ pid_controller:
       look_rate_rad_s: 0.8
       look_dwell_s: 0.5           # ... standing this long at each side
       look_again_m: 0.1           # once per place (and goal)
+      look_clearance_m: 0.04      # an echo this near the rim when a look begins: back off first
+      look_backoff_m: 0.05        # ... at most this far (0: off)
       drop_retreat_m: 0.10        # held by a drop ahead: reverse this far, once per plan (0: off)
       drop_retreat_after_s: 0.5   # ... after being held this long
     position:                     # pid.PositionControlConfig, eqs 3.64-3.69
