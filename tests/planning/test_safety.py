@@ -381,3 +381,27 @@ def test_bad_poses_and_readings_leave_the_memory_alone():
 def test_echo_memory_parameters_are_validated_by_name(field, value):
     with pytest.raises(PlanningConfigError, match=field):
         SafetyConfig(**{field: value})
+
+
+def test_the_nearest_echo_reads_the_ranges_as_the_speed_limit_does():
+    """nearest_echo_m: the nearest point of a fresh reading's arc less the radius; a
+    reading closer than min range (-inf, REP-117) or broken (NaN) is an object at min
+    range, +inf no echo, and a stale reading nothing."""
+    config = SafetyConfig(echo_memory_s=0.0)
+    layer = SafetyLayer(config)
+    assert layer.nearest_echo_m(1.0) == math.inf
+    layer.update_sonar('center', math.inf, 1.0)
+    assert layer.nearest_echo_m(1.0) == math.inf
+    centre = config.sonars['center']
+
+    def rim_gap(r):                                 # the arc's ends lie nearest the centre
+        half = centre.field_of_view / 2.0
+        return math.hypot(centre.x + r * math.cos(half), r * math.sin(half)) \
+            - config.robot_radius_m
+
+    layer.update_sonar('center', 0.10, 1.0)
+    assert layer.nearest_echo_m(1.0) == pytest.approx(rim_gap(0.10))
+    for broken in (-math.inf, math.nan):
+        layer.update_sonar('center', broken, 1.0)
+        assert layer.nearest_echo_m(1.0) == pytest.approx(rim_gap(centre.min_range))
+    assert layer.nearest_echo_m(1.0 + 2 * config.sensor_timeout_s) == math.inf

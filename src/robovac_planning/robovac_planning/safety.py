@@ -186,18 +186,30 @@ def _sonar_arc(mount: SonarMount, reading: float, samples: int) -> np.ndarray:
     return np.column_stack([mount.x + reading * np.cos(phi), mount.y + reading * np.sin(phi)])
 
 
+def echo_arc(mount: SonarMount, reading: float, samples: int) -> np.ndarray | None:
+    """Where one reading's echo may lie (base_link, (samples, 2)), None for no echo.
+    +inf or beyond max_range: no echo; -inf (REP-117: closer than min range), anything
+    below min_range and NaN (a broken reading) count as an object at min_range."""
+    try:
+        r = float(reading)
+    except (TypeError, ValueError):
+        r = math.nan
+    if math.isnan(r) or r < mount.min_range:
+        r = mount.min_range
+    if r > mount.max_range:
+        return None
+    return _sonar_arc(mount, r, samples)
+
+
 def sonar_speed_limit(mount: SonarMount, reading: float, age_s: float,
                       config: SafetyConfig) -> float:
     """Highest forward speed (m/s) that still stops ``stop_distance_m`` short of what this
     sonar reports (inf: nothing ahead). Readings: +inf no echo; -inf (REP-117: closer
     than min range), anything below min_range and NaN (a broken reading) count as an
     object at min_range; beyond max_range as no echo."""
-    r = float(reading)
-    if math.isnan(r) or r < mount.min_range:
-        r = mount.min_range
-    if r > mount.max_range:
+    pts = echo_arc(mount, reading, config.cone_samples)
+    if pts is None:
         return math.inf
-    pts = _sonar_arc(mount, r, config.cone_samples)
     time_to_stop = max(age_s, 0.0) + config.control_period_s + config.approach_time_s
     return points_speed_limit(pts, time_to_stop, config)
 
@@ -482,20 +494,18 @@ class SafetyLayer:
 
     def nearest_echo_m(self, now_s: float) -> float:
         """How near the rim the nearest echo may lie: of the fresh sonar readings, the
-        nearest point of each one's arc (the echo may have come from anywhere across
-        the cone), and the echo memory's points, their distance from the centre less
-        robot_radius_m. inf when nothing is heard."""
+        nearest point of each one's arc (``echo_arc``, as the speed limit reads them:
+        the echo may have come from anywhere across the cone), and the echo memory's
+        points, their distance from the centre less robot_radius_m. inf when nothing
+        is heard."""
         now = float(now_s)
         c = self.config
         nearest = math.inf
         for name, (r, stamp) in self._sonar.items():
-            if not (math.isfinite(r) and now - stamp <= c.sensor_timeout_s):
-                continue
-            mount = c.sonars[name]
-            if r >= mount.max_range:
-                continue
-            arc = _sonar_arc(mount, max(r, mount.min_range), c.cone_samples)
-            nearest = min(nearest, float(np.hypot(arc[:, 0], arc[:, 1]).min()))
+            arc = echo_arc(c.sonars[name], r, c.cone_samples) \
+                if now - stamp <= c.sensor_timeout_s else None
+            if arc is not None:
+                nearest = min(nearest, float(np.hypot(arc[:, 0], arc[:, 1]).min()))
         if c.echo_memory_s > 0.0:
             pts = self.memory.points_in_base(now)
             if len(pts):
