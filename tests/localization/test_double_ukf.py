@@ -14,6 +14,7 @@ The wheels' second measurement is their cumulative heading (eq 3.27 integrated),
 helpers integrate the true w dt themselves and hand slow_step that heading, never a rate.
 """
 import copy
+import dataclasses
 import math
 
 import numpy as np
@@ -816,29 +817,33 @@ def test_standing_still_the_wheels_pin_the_gyro_bias_within_seconds():
 
 # ----------------------------------------------------------------------------- standing still
 
-def _stand(ukf, seconds, bias, seed=0, still=True, rate=0.0):
+def _stand(ukf, seconds, bias, seed=0, still=True, rate=0.0, noise=CFG.gyro_noise_std):
     """`seconds` of a gyro reading rate + bias (and its noise) on wheels that do not tick
     -- told `still`, as if the encoders had missed a turn at rate -- and a wheels' heading
-    of rate * t."""
+    of rate * t; or, with rate a function of the time, a creep within a tick (the
+    wheels' heading stays at zero)."""
     rng = np.random.default_rng(seed)
     for k in range(1, round(seconds / FAST_DT) + 1):
+        w = rate(k * FAST_DT) if callable(rate) else rate
         ukf.fast_step(FAST_DT, rng.normal(0.0, CFG.accel_noise_std),
-                      rate + bias + rng.normal(0.0, CFG.gyro_noise_std), still)
+                      w + bias + rng.normal(0.0, noise), still)
         if k % K == 0:
-            assert ukf.slow_step(0.0, float(wrap(rate * k * FAST_DT)))
+            assert ukf.slow_step(0.0, 0.0 if callable(rate) else float(wrap(rate * k * FAST_DT)))
 
 
 def test_standing_still_the_zero_rate_update_reads_the_bias_in_a_second():
-    """Told that the wheels stand still, the filter fuses omega = 0 at every fast step, so
-    every gyro sample is a sample of the bias: 1 s of them (20 samples of 0.01 rad/s)
-    gives it to 0.0021 rad/s (1 sigma), where the wheels' heading alone, quantized to a
-    tick, needs 10 s for 80-96 % of it (the test above). Over 8 seeds the estimate was
-    at 59-104 % of the bias after 1 s (seed 0: 96 %); the wheels alone at 10 %."""
-    bias = 0.01
+    """Told that the wheels stand still, the filter fuses omega = 0 at every fast step
+    once the gyro's window (standstill_s: 5 samples) is full, so every gyro sample is a
+    sample of the bias: 1 s of them (16 samples of the MPU9250's 0.005 rad/s) gives a
+    residual bias of 0.005 rad/s to 0.0023 (1 sigma), where the wheels' heading alone,
+    quantized to a tick, needs 10 s for 80-96 % of it (the test above). Over 8 seeds the
+    estimate was at 59-100 % of the bias after 1 s (seed 0: 89 %); the wheels alone at
+    7-14 %."""
+    bias = 0.005
     plain, still = DoubleUkf(CFG), DoubleUkf(CFG)
-    _stand(plain, 1.0, bias, still=False)
-    _stand(still, 1.0, bias)
-    assert plain.health.standstill_updates == 0 and still.health.standstill_updates == 20
+    _stand(plain, 1.0, bias, still=False, noise=0.005)
+    _stand(still, 1.0, bias, noise=0.005)
+    assert plain.health.standstill_updates == 0 and still.health.standstill_updates == 16
     assert plain.x[BG] < 0.3 * bias                             # the wheels: barely started
     assert abs(still.x[BG] - bias) < 0.5 * bias, still.x[BG]
     sd = math.sqrt(still.P[BG, BG])
@@ -882,8 +887,8 @@ def test_the_zero_rate_update_moves_only_the_rate_and_the_bias():
 
 def test_no_zero_rate_update_while_the_gyro_sees_a_turn_the_encoders_missed():
     """A turn starts before the first encoder tick: 'still' wheels with a gyro at 0.3
-    rad/s are a slow start, not a bias -- the gate (0.03 rad/s from the bias) skips the
-    update, and the bias is left alone."""
+    rad/s are a slow start, not a bias -- the gate (the window's mean within 0.008 rad/s
+    of the bias) skips the update, and the bias is left alone."""
     ukf = DoubleUkf(CFG)
     _stand(ukf, 1.0, 0.0, rate=0.3)
     assert ukf.health.standstill_updates == 0
@@ -891,6 +896,41 @@ def test_no_zero_rate_update_while_the_gyro_sees_a_turn_the_encoders_missed():
     off = DoubleUkf(LocalizationConfig(standstill_gyro_gate=0.0))      # 0 switches it off
     _stand(off, 1.0, 0.01)
     assert off.health.standstill_updates == 0
+
+
+def test_a_body_creeping_within_a_tick_is_not_read_as_the_bias():
+    """After a look or a back-off the body creeps on for seconds, yawing at a few
+    hundredths of a rad/s while neither wheel ticks (3.4 degrees in 3 s here: 7 mm of
+    wheel travel, under a tick). The zero-rate update reads the gyro as its bias only
+    where the window's mean is within 0.008 rad/s of it; a gate on each sample at
+    0.03 rad/s (before) took the creep in as the bias, 0.012-0.013 rad/s of it over 4
+    seeds, where the window's gate leaves 0.0035-0.0046."""
+    creep = lambda t: 0.02 + 0.015 * math.sin(2 * math.pi * 0.7 * t)       # noqa: E731
+    for seed in range(2):
+        window, per_sample = DoubleUkf(CFG), DoubleUkf(
+            dataclasses.replace(CFG, standstill_gyro_gate=0.03))
+        for ukf in (window, per_sample):
+            _stand(ukf, 2.0, 0.0, seed=seed, noise=0.005)        # the bias is known: zero
+            assert abs(ukf.x[BG]) < 0.002
+            _stand(ukf, 3.0, 0.0, seed=seed + 10, noise=0.005, rate=creep)
+        assert per_sample.x[BG] > 0.01, per_sample.x[BG]
+        assert window.x[BG] < 0.006, window.x[BG]
+
+
+def test_a_bias_beyond_the_standstill_gate_comes_back_through_the_wheels():
+    """The window's gate locks the zero-rate update out while the estimate is more than
+    0.008 rad/s off the bias; standing still, the wheels' unchanging heading pulls the
+    estimate in (the test above: 10 s for 80-96 % on their own), and once it is within
+    the gate the update takes over. A bias 0.015 rad/s off: no update for 2-3 s, then
+    within 0.002 of it by 5 s (4 seeds)."""
+    bias = 0.015
+    ukf = DoubleUkf(CFG)
+    _stand(ukf, 1.0, bias, noise=0.005)
+    assert ukf.health.standstill_updates == 0                # locked out at first ...
+    _stand(ukf, 4.0, bias, seed=1, noise=0.005)
+    assert ukf.health.standstill_updates > 20                # ... not for long
+    assert abs(ukf.x[BG] - bias) < 0.002, ukf.x[BG]
+    assert is_spd(ukf.P) and ukf.health.resets == 0
 
 
 def _pushed_round(ukf, start, wheel_turn_rad, seconds, seed=0):
@@ -955,9 +995,11 @@ def _spot_turns(ukf, seconds, gyro_scale=0.02, wheel_scale=-0.003, seed=0):
 def test_turns_on_the_spot_with_the_magnetometer_calibrate_the_gyro_scale():
     """The wheels see only s_g - s_w; turning on the spot, where the field F stands
     still, the magnetometer measures the turn itself (models.py), so s_g comes out
-    absolutely: over 5 seeds, after a minute of turns 0.0188-0.0196 against the true
-    0.02, and without the magnetometer (the wheels and the priors) 0.0170-0.0175; the
-    heading ends within 3 degrees either way. Before the zero-rate update held the
+    absolutely: over 5 seeds, after a minute of turns 0.0189-0.0198 against the true
+    0.02, and without the magnetometer (the wheels and the priors) 0.0185-0.0190, nearer
+    on every seed (0.0170-0.0175 while each standstill's first 0.25 s, the turn's
+    end, still counted as standing still); the heading ends within 3.1 degrees either
+    way. Before the zero-rate update held the
     scales (test_the_zero_rate_update_moves_only_the_rate_and_the_bias), the standstills
     between these turns pumped s_g to 0.027-0.032 without the magnetometer, and the
     heading ended 17-26 degrees off."""
@@ -967,7 +1009,7 @@ def test_turns_on_the_spot_with_the_magnetometer_calibrate_the_gyro_scale():
     assert mag.health.mag_updates == 1200 and mag.health.mag_gated == 0
     assert plain.health.mag_updates == 0
     assert abs(mag.x[SG] - 0.02) < 0.002, mag.x[SG]
-    assert abs(plain.x[SG] - 0.02) > abs(mag.x[SG] - 0.02) + 0.001, (plain.x[SG], mag.x[SG])
+    assert abs(plain.x[SG] - 0.02) > abs(mag.x[SG] - 0.02), (plain.x[SG], mag.x[SG])
     assert abs(wrap(mag.x[TH] - th)) < math.radians(5.0)
     assert abs(wrap(plain.x[TH] - th)) < math.radians(5.0)
     # the field and the hard iron are found on the way

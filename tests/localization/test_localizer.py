@@ -151,9 +151,10 @@ def test_double_localizer_ends_within_2_cm_on_a_straight_drive():
     assert p.shape == (DIM_X, DIM_X) and np.all(np.linalg.eigvalsh(p) > 0)
 
 
-def _standing_then_driving(bias=0.008, still_s=1.5, rate_hz=20.0):
-    """A gyro reading a bias of 0.008 rad/s (plus its noise) on a robot standing for 1.5
-    s, then driving off straight at 0.2 m/s (wheels quantized to their 20 slots)."""
+def _standing_then_driving(bias=0.005, still_s=1.5, rate_hz=20.0):
+    """A gyro reading a bias of 0.005 rad/s (the calibration's residual after a minute of
+    its walk) plus the MPU9250's 0.005 rad/s of noise on a robot standing for 1.5 s,
+    then driving off straight at 0.2 m/s (wheels quantized to their 20 slots)."""
     tick = 2 * math.pi / CFG.encoder_counts_per_rev
     rng = np.random.default_rng(0)
     out = []
@@ -161,16 +162,15 @@ def _standing_then_driving(bias=0.008, still_s=1.5, rate_hz=20.0):
         t = round(k / rate_hz, 9)
         s = max(0.0, t - still_s) * 0.2
         angle = math.floor(s / CFG.wheel_radius_m / tick) * tick
-        out.append(Sample(t, (0.0, bias + rng.normal(0.0, CFG.gyro_noise_std)), (angle, angle)))
+        out.append(Sample(t, (0.0, bias + rng.normal(0.0, 0.005)), (angle, angle)))
     return out
 
 
 def test_the_wheels_standing_still_start_the_zero_rate_updates():
     """Still once neither wheel has ticked for standstill_s (0.25 s), on samples whose
     wheels are up to date; the first tick ends it. The bias then comes from the gyro
-    itself: by the last still sample (1.55 s) it is at 0.0053 +- 0.0018 of the 0.008
-    (0.0047-0.0070 over 6 noise seeds); the wheels' heading alone, quantized to a
-    tick, has it at 0.0014-0.0017 +- 0.0045."""
+    itself: by the last still sample (1.55 s) it is at 0.0036 +- 0.0018 of the 0.005;
+    the wheels' heading alone, quantized to a tick, has it at 0.0010 +- 0.0044."""
     samples = _standing_then_driving()
 
     def run(config, drop=None):
@@ -185,9 +185,9 @@ def test_the_wheels_standing_still_start_the_zero_rate_updates():
     assert first_tick == pytest.approx(1.6)
     n, (bias, sd) = run(CFG)
     assert n == 27                      # the IMU samples at 0.25 .. 1.55 s
-    assert abs(bias - 0.008) < 0.0035 and sd < 0.0025, (bias, sd)
+    assert abs(bias - 0.005) < 0.0025 and sd < 0.0025, (bias, sd)
     n, (bias, sd) = run(LocalizationConfig(standstill_gyro_gate=0.0))
-    assert n == 0 and bias < 0.003 and sd > 0.004, (bias, sd)
+    assert n == 0 and bias < 0.002 and sd > 0.004, (bias, sd)
     # a lost wheel message is no standstill: that sample is not updated, the next is
     assert run(CFG, drop=10)[0] == 26
     # nor is a robot that only just stopped ticking: standstill_s must pass first

@@ -12,13 +12,15 @@ spread to the posterior covariance, so they keep the shape the nonlinear motion 
 them while matching the posterior mean and covariance exactly. On a linear model
 that is the same as redrawing, so the result equals filterpy's own filter (tested).
 
-Standing still -- no encoder tick for standstill_s, and a gyro reading within
-standstill_gyro_gate of its bias -- the fast step adds a third, linear update: omega = 0
-(a zero angular-rate update), so the gyro's samples are samples of its bias.
+Standing still -- no encoder tick for standstill_s, and the gyro's mean over those
+standstill_s within standstill_gyro_gate of its bias -- the fast step adds a third, linear
+update: omega = 0 (a zero angular-rate update), so the gyro's samples are samples of its
+bias.
 """
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -144,6 +146,8 @@ class DoubleUkf:
         self.x = np.zeros(DIM_X) if x0 is None else np.array(x0, dtype=float)
         self.P = initial_covariance(config) if p0 is None else np.array(p0, float)
         self.health = FilterHealth()
+        # the gyro's last standstill_s of samples: the window the wheels saw no tick in
+        self._gyro_window = deque(maxlen=max(1, round(config.standstill_s * config.fast_rate_hz)))
         self._good = (self.x.copy(), self.P.copy())
         self._draw()
 
@@ -213,11 +217,20 @@ class DoubleUkf:
         self._draw()
 
     # --- the two filters -------------------------------------------------------------------
-    def _quiet(self, gyro_z: float) -> bool:
-        """The gyro reads its bias, to within the gate: no turn the encoders missed."""
+    def _quiet(self) -> bool:
+        """The gyro's mean over the standstill window reads its bias, to within the gate:
+        no turn the encoders missed. The body creeps for seconds after a look or a back-off
+        at a few mm/s (a tick per wheel every second or two) while it yaws by +-0.04 rad/s:
+        a gate on each sample (0.03 rad/s, before) let those samples in as the bias, and on
+        bench-motion's living-room run (seed 0) put b_g 0.003-0.006 rad/s off the truth
+        right after its standstills, 10 degrees of heading in 70 s. The mean of the window's
+        5 samples has 0.0022 rad/s of noise, and a creep shows in it. A bias the estimate
+        is farther off than the gate is left to the wheels' heading, which brings it back
+        to within the gate in seconds of standing (test_double_ukf)."""
         gate = self.config.standstill_gyro_gate
-        return gate > 0 and len(self.x) == DIM_X and math.isfinite(gyro_z) and \
-            abs(gyro_z - self.x[BG]) <= gate
+        window = self._gyro_window
+        return gate > 0 and len(self.x) == DIM_X and len(window) == window.maxlen and \
+            abs(sum(window) / len(window) - self.x[BG]) <= gate
 
     def _zero_rate(self) -> None:
         """The zero angular-rate update (the yaw half of a zero-velocity update): standing
@@ -290,7 +303,9 @@ class DoubleUkf:
             self.health.nan_dropped += 1
             accel_x = 0.0
         self.health.fast_steps += 1
-        standstill = still and self._quiet(gyro_z)    # the bias before this update
+        if math.isfinite(gyro_z):
+            self._gyro_window.append(gyro_z)
+        standstill = still and self._quiet()         # the bias before this update
         self.points = np.array([self.fx(p, dt, accel_x) for p in self.points])
         f = self.fast
         mean, spread = unscented_transform(self.points, f.Wm, f.Wc, None, state_mean,

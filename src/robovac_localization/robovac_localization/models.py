@@ -105,8 +105,9 @@ class LocalizationConfig:
     accel_bias_init_std: float = 0.3    # m/s^2: the forward axis's offset once moving
     accel_bias_walk: float = 0.1        # m/s^2/sqrt(s): how fast it changes (the body rocks)
     standstill_s: float = 0.25          # s without a tick on either wheel: standing still ...
-    standstill_gyro_gate: float = 0.03  # rad/s: ... if the gyro reads this close to its bias
-                                        # (0: no zero angular-rate update)
+    standstill_gyro_gate: float = 0.008  # rad/s: ... if the gyro's mean over those standstill_s
+                                        # reads this close to its bias (0: no zero angular-
+                                        # rate update). 5 samples of 0.005 rad/s noise: 0.0022
     standstill_yaw_rate_std: float = 0.001  # rad/s: how still the body is standing still
     mahalanobis_gate: float = 0.0       # reject innovations beyond this (0: off)
     use_magnetometer: bool = True       # fuse /imu/mag (F and h above)

@@ -56,7 +56,8 @@ ukf:
     accel_bias_init_std: 0.3      # m/s^2: the accelerometer's forward offset once moving
     accel_bias_walk: 0.1          # m/s^2/sqrt(s): it changes as the body rocks on its casters
     standstill_s: 0.25            # s without an encoder tick: standing still ...
-    standstill_gyro_gate: 0.03    # rad/s: ... if the gyro reads its bias to this (0: off)
+    standstill_gyro_gate: 0.008   # rad/s: ... if the gyro's mean over those 0.25 s reads its
+                                  # bias to this (0: off)
     standstill_yaw_rate_std: 0.001   # rad/s: the zero angular-rate update's noise
     mahalanobis_gate: 0.0         # 0: off
     heading_slip_gate: 4.0        # wheel heading innovation beyond this many sigma: the
