@@ -30,15 +30,14 @@ from pathlib import Path
 
 import numpy as np
 from localization import read_samples, score
-from lockstep_runs import bag_messages, read_ground_truth, to_odom
+from lockstep_runs import read_ground_truth, to_odom
+from mapping import read_events
 from robovac_localization.localizer import Localizer
 from robovac_localization.models import DIM_X, TH, X, Y, LocalizationConfig
-from robovac_mapping.mapper import OccupancyMapper
+from robovac_mapping.mapper import MapperConfig, OccupancyMapper
 from scipy import ndimage
 
-# base_link mounts (interfaces.md): x, y, yaw
-MOUNTS = {'left': (0.114907, 0.096418, 0.698132), 'center': (0.15, 0.0, 0.0),
-          'right': (0.114907, -0.096418, -0.698132)}
+MOUNTS = MapperConfig().sonar_mounts        # base_link x, y, yaw, as the mapper has them
 FOV = 0.5236
 OPTIONS = {'map_std': 0.08, 'gate': 3.0, 'abs_gate': 0.08, 'max_r': 3.0, 'smooth': 0.08,
            'bias': 0.017}
@@ -117,11 +116,8 @@ def sonar_update(ukf, rmap: RangeMap, mount, reading: float, o: dict, counts: di
 
 def replay(folder: Path, with_sonar: bool, oracle: bool, o: dict) -> tuple:
     gt = to_odom(read_ground_truth(folder))
-    events = []
-    for topic, _, msg in bag_messages(folder / 'bag', tuple(f'/sonar/{n}' for n in MOUNTS)):
-        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        events.append((t, topic.rsplit('/', 1)[1], float(msg.range)))
-    events.sort()
+    events = sorted((t, name, reading) for kind, t, name, reading in read_events(folder / 'bag')
+                    if kind == 'sonar' and name in MOUNTS)
     loc, mapper = Localizer(LocalizationConfig(), 'double'), OccupancyMapper()
     rmap, snapped, k, rows = None, -math.inf, 0, []
     counts = {'used': 0, 'gated': 0, 'skipped': 0}
