@@ -23,6 +23,7 @@ from robovac_planning.path_smoothing import (
     smooth_path,
     straight_through_throats,
 )
+from robovac_planning.safety import clearance_at
 
 
 def brute_force_touched(a, b, samples=20000):
@@ -165,6 +166,34 @@ def test_straight_through_throats_crosses_on_the_axis_through_the_middle():
     short = np.array([[1.0, 0.9], [2.0, 1.45]])
     assert np.array_equal(straight_through_throats(short, cs.cost, occ >= OCCUPIED, geo, r),
                           short)
+
+
+def test_a_path_from_the_mouth_of_a_throat_goes_back_to_line_up_or_straight_on():
+    """A replan with the robot held in the mouth, 0.2 m before the middle and 4 cm beside
+    the axis: too near for the straight approach. The path goes back to the lead point
+    on the axis (where the controller lines up) and on along the axis; the shortcut's
+    line, left where the robot stands, passed the planner's cells but not the disc
+    (bench-motion: held there for 20 replans). Within 2 cm of the axis it goes straight
+    on through the middle; past the middle it is left as it is."""
+    occ, geo, cs = _gap_world()
+    r = cs.config.inflation_radius_m
+    radius = cs.config.robot_radius_m
+    beside = np.array([[1.80, 1.46], [3.0, 1.46]])      # on passable cells
+    out = straight_through_throats(beside, cs.cost, occ >= OCCUPIED, geo, r, 0.04, 0.2)
+    assert out[0] == pytest.approx([1.80, 1.46]) and out[-1] == pytest.approx([3.0, 1.46])
+    assert out[1] == pytest.approx([1.80, 1.50])           # the lead point, on the axis
+    dense = densify(out[1:], 0.005)
+    inside = dense[dense[:, 0] <= 2.17]
+    assert np.abs(inside[:, 1] - 1.50).max() < 1e-9        # then along the axis
+    rim = [clearance_at(cs, *p) - radius for p in dense if 1.8 <= p[0] <= 2.2]
+    line = [clearance_at(cs, x, 1.46) - radius for x in np.arange(1.8, 2.2, 0.005)]
+    assert min(rim) > 0.0 > min(line)                      # the disc fits; not beside it
+    near_axis = np.array([[1.80, 1.485], [3.0, 1.485]])
+    out = straight_through_throats(near_axis, cs.cost, occ >= OCCUPIED, geo, r, 0.04, 0.2)
+    assert out[0] == pytest.approx([1.80, 1.485]) and out[1] == pytest.approx([2.0, 1.5])
+    beyond = np.array([[2.02, 1.5], [3.0, 1.46]])
+    assert np.array_equal(
+        straight_through_throats(beyond, cs.cost, occ >= OCCUPIED, geo, r, 0.04, 0.2), beyond)
 
 
 def test_one_wall_or_a_wide_gap_is_no_throat():

@@ -27,6 +27,8 @@ from scipy.spatial import cKDTree
 from .config_space import GridGeometry, PlanningConfigError, check_cost_grid
 
 THROAT_SLACK_M = 0.04       # a throat: the path within radius + margin + this of obstacles
+MOUTH_AXIS_TOLERANCE_M = 0.02   # a path from a throat's mouth this near its axis goes
+#                                 straight on; farther, back to the lead point first
                             # on both sides (find_throats; the planner and the controller)
 
 
@@ -295,9 +297,11 @@ def straight_through_throats(points, cost_grid, occupied, geometry: GridGeometry
     every quarter cell) is passable and no dearer than the dearest cell of the stretch it
     replaces, as for the shortcut; an end of the path nearer than ``2 lead_m`` to the
     middle (a replan near the throat) is joined straight to the axis if it lies beyond
-    the lead, and a throat with an end of the path nearer than that (the robot or the
-    goal in or at it) is left as it is. Points (n, 2) in, points out. ``clearance_m``
-    as for ``find_throats``."""
+    the lead; a start nearer than that but a cell or more before the middle (the robot
+    held in the mouth) is joined straight to the middle if it is within
+    ``MOUTH_AXIS_TOLERANCE_M`` of the axis, else to the lead point first (backing out to
+    line up); any other throat with an end of the path in or at it (the goal there, the
+    robot between the jambs) is left as it is. Points (n, 2) in, points out. ``clearance_m`` as for ``find_throats``."""
     pts = np.asarray(points, dtype=float)
     cost = check_cost_grid(cost_grid)
     leads = tuple(lead_m) if isinstance(lead_m, (tuple, list)) else (lead_m,)
@@ -336,8 +340,22 @@ def _splice(dense, throat: Throat, cost, geometry, lead_m):
     after = np.flatnonzero((to_centre >= 2.0 * lead_m) & (index > last))
     # nearer than that, the path's own end, if it lies beyond the lead (a replan
     # close to the throat still gets the straight approach from its start)
+    approach = [a]
     if not len(before) and first > 0 and to_centre[0] >= lead_m + res:
         before = np.array([0])
+    elif not len(before) and (dense[0] - centre) @ axis <= -res:
+        # the path starts in the mouth, before the middle (a replan with the robot held
+        # there). Left as it was, the shortcut's line stays wherever the robot stands,
+        # off the middle by the estimate's and the map's few cm, and the controller's
+        # footprint check holds it at the jamb (bench-motion: for 20 replans). On the
+        # axis it goes straight on through the middle; beside it, back to the lead point
+        # on the axis first, where the controller lines up (crossing.py); straight
+        # from beside the axis to the middle, it entered at 10 degrees and touched
+        before = np.array([0])
+        off = dense[0] - centre
+        offset = abs(float(axis[0] * off[1] - axis[1] * off[0]))
+        if offset <= MOUTH_AXIS_TOLERANCE_M:
+            approach = []
     if not len(after) and last < len(dense) - 1 and to_centre[-1] >= lead_m + res:
         after = np.array([len(dense) - 1])
     if not len(before) or not len(after):
@@ -346,7 +364,7 @@ def _splice(dense, throat: Throat, cost, geometry, lead_m):
     replaced = values_at(cost, geometry, dense[i:j + 1])
     finite = replaced[np.isfinite(replaced)]
     limit = finite.max() if len(finite) else math.inf
-    stretch = np.array([dense[i], a, centre, b, dense[j]])
+    stretch = np.array([dense[i], *approach, centre, b, dense[j]])
     crossed = values_at(cost, geometry, densify(stretch, res / 4.0))
     if not (np.isfinite(crossed) & (crossed <= limit)).all():
         return None
