@@ -27,9 +27,9 @@ from scipy.spatial import cKDTree
 from .config_space import GridGeometry, PlanningConfigError, check_cost_grid
 
 THROAT_SLACK_M = 0.04       # a throat: the path within radius + margin + this of obstacles
+                            # on both sides (find_throats; the planner and the controller)
 MOUTH_AXIS_TOLERANCE_M = 0.02   # a path from a throat's mouth this near its axis goes
 #                                 straight on; farther, back to the lead point first
-                            # on both sides (find_throats; the planner and the controller)
 
 
 def segment_cells(a, b) -> list[tuple[int, int]]:
@@ -301,7 +301,8 @@ def straight_through_throats(points, cost_grid, occupied, geometry: GridGeometry
     held in the mouth) is joined straight to the middle if it is within
     ``MOUTH_AXIS_TOLERANCE_M`` of the axis, else to the lead point first (backing out to
     line up); any other throat with an end of the path in or at it (the goal there, the
-    robot between the jambs) is left as it is. Points (n, 2) in, points out. ``clearance_m`` as for ``find_throats``."""
+    robot between the jambs) is left as it is. Points (n, 2) in, points out.
+    ``clearance_m`` as for ``find_throats``."""
     pts = np.asarray(points, dtype=float)
     cost = check_cost_grid(cost_grid)
     leads = tuple(lead_m) if isinstance(lead_m, (tuple, list)) else (lead_m,)
