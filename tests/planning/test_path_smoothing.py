@@ -174,7 +174,8 @@ def test_a_path_from_the_mouth_of_a_throat_goes_back_to_line_up_or_straight_on()
     on the axis (where the controller lines up) and on along the axis; the shortcut's
     line, left where the robot stands, passed the planner's cells but not the disc
     (bench-motion: held there for 20 replans). Within 2 cm of the axis it goes straight
-    on through the middle; past the middle it is left as it is."""
+    on through the middle; past the middle, or more than 5 cm beside the axis, it is left
+    as it is."""
     occ, geo, cs = _gap_world()
     r = cs.config.inflation_radius_m
     radius = cs.config.robot_radius_m
@@ -194,6 +195,12 @@ def test_a_path_from_the_mouth_of_a_throat_goes_back_to_line_up_or_straight_on()
     beyond = np.array([[2.02, 1.5], [3.0, 1.46]])
     assert np.array_equal(
         straight_through_throats(beyond, cs.cost, occ >= OCCUPIED, geo, r, 0.04, 0.2), beyond)
+    # farther than 5 cm beside, the line-up's sideways step in the mouth is not asked for
+    # (a bench-motion contact from 9.4 cm): left as it is, 4 cm beside it is taken
+    for y, moved in ((1.44, False), (1.46, True)):
+        path = np.array([[1.80, y], [1.85, 1.50], [3.0, 1.50]])
+        out = straight_through_throats(path, cs.cost, occ >= OCCUPIED, geo, r, 0.04, 0.2)
+        assert (not np.array_equal(out, path)) is moved
 
 
 def test_one_wall_or_a_wide_gap_is_no_throat():

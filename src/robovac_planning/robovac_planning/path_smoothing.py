@@ -29,7 +29,8 @@ from .config_space import GridGeometry, PlanningConfigError, check_cost_grid
 THROAT_SLACK_M = 0.04       # a throat: the path within radius + margin + this of obstacles
                             # on both sides (find_throats; the planner and the controller)
 MOUTH_AXIS_TOLERANCE_M = 0.02   # a path from a throat's mouth this near its axis goes
-#                                 straight on; farther, back to the lead point first
+#                                 straight on; farther, back to the lead point first,
+MOUTH_BESIDE_MAX_M = 0.05       # but only this far beside it (farther: left as it is)
 
 
 def segment_cells(a, b) -> list[tuple[int, int]]:
@@ -299,8 +300,8 @@ def straight_through_throats(points, cost_grid, occupied, geometry: GridGeometry
     middle (a replan near the throat) is joined straight to the axis if it lies beyond
     the lead; a start nearer than that but a cell or more before the middle (the robot
     held in the mouth) is joined straight to the middle if it is within
-    ``MOUTH_AXIS_TOLERANCE_M`` of the axis, else to the lead point first (backing out to
-    line up); any other throat with an end of the path in or at it (the goal there, the
+    ``MOUTH_AXIS_TOLERANCE_M`` of the axis, else, up to ``MOUTH_BESIDE_MAX_M`` beside it,
+    to the lead point first (backing out to line up); any other throat with an end of the path in or at it (the goal there, the
     robot between the jambs) is left as it is. Points (n, 2) in, points out.
     ``clearance_m`` as for ``find_throats``."""
     pts = np.asarray(points, dtype=float)
@@ -352,9 +353,13 @@ def _splice(dense, throat: Throat, cost, geometry, lead_m):
         # axis it goes straight on through the middle; beside it, back to the lead point
         # on the axis first, where the controller lines up (crossing.py); straight
         # from beside the axis to the middle, it entered at 10 degrees and touched
-        before = np.array([0])
         off = dense[0] - centre
         offset = abs(float(axis[0] * off[1] - axis[1] * off[0]))
+        if offset <= MOUTH_BESIDE_MAX_M:
+            # farther beside, the line-up's sideways step in the mouth (crossing.py: 3 cm
+            # ahead of the robot) overshot, turning, and touched the jamb's corner in
+            # the flank's blind spot (bench-motion, 9.4 cm beside the mapped axis)
+            before = np.array([0])
         if offset <= MOUTH_AXIS_TOLERANCE_M:
             approach = []
     if not len(after) and last < len(dense) - 1 and to_centre[-1] >= lead_m + res:
