@@ -61,7 +61,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config_space import PlanningConfigError
-from .path_smoothing import Throat
+from .path_smoothing import Throat, axis_frame
 
 
 @dataclass(frozen=True)
@@ -105,16 +105,6 @@ class CrossingConfig:
             raise PlanningConfigError('crossing.approach_min_m must be below approach_max_m')
         if self.min_readings > self.window_readings:
             raise PlanningConfigError('crossing.min_readings must not exceed window_readings')
-
-
-def axis_frame(throat: Throat, x: float, y: float, theta: float) -> tuple:
-    """(along, across, psi): a pose in the throat's frame, x along the axis from the
-    middle, y to the left of it, psi the heading relative to the axis."""
-    cx, cy = throat.centre
-    ux, uy = throat.axis
-    dx, dy = x - cx, y - cy
-    return (dx * ux + dy * uy, -dx * uy + dy * ux,
-            math.remainder(theta - math.atan2(uy, ux), math.tau))
 
 
 AXIS_STEP_M = 0.1           # waypoints along a throat's axis from the line-up point

@@ -28,9 +28,8 @@ from .config_space import GridGeometry, PlanningConfigError, check_cost_grid
 
 THROAT_SLACK_M = 0.04       # a throat: the path within radius + margin + this of obstacles
                             # on both sides (find_throats; the planner and the controller)
-MOUTH_AXIS_TOLERANCE_M = 0.02   # a path from a throat's mouth this near its axis goes
-#                                 straight on; farther, back to the lead point first,
-MOUTH_BESIDE_MAX_M = 0.05       # but only this far beside it (farther: left as it is)
+MOUTH_AXIS_TOLERANCE_M = 0.02   # a path from a throat's mouth: this near the axis, straight on;
+MOUTH_BESIDE_MAX_M = 0.05       # up to this beside it, back to the lead point; farther, as it is
 
 
 def segment_cells(a, b) -> list[tuple[int, int]]:
@@ -202,6 +201,16 @@ class Throat:
     thickness_m: float = 0.1
 
 
+def axis_frame(throat: Throat, x: float, y: float, theta: float) -> tuple:
+    """(along, across, psi): a pose in the throat's frame, x along the axis from the
+    middle, y to the left of it, psi the heading relative to the axis."""
+    cx, cy = throat.centre
+    ux, uy = throat.axis
+    dx, dy = x - cx, y - cy
+    return (dx * ux + dy * uy, -dx * uy + dy * ux,
+            math.remainder(theta - math.atan2(uy, ux), math.tau))
+
+
 def find_throats(points, occupied, geometry: GridGeometry, reach_m: float,
                  clearance_m=None) -> tuple:
     """(dense, throats): the polyline densified to half a cell and the
@@ -301,9 +310,9 @@ def straight_through_throats(points, cost_grid, occupied, geometry: GridGeometry
     the lead; a start nearer than that but a cell or more before the middle (the robot
     held in the mouth) is joined straight to the middle if it is within
     ``MOUTH_AXIS_TOLERANCE_M`` of the axis, else, up to ``MOUTH_BESIDE_MAX_M`` beside it,
-    to the lead point first (backing out to line up); any other throat with an end of the path in or at it (the goal there, the
-    robot between the jambs) is left as it is. Points (n, 2) in, points out.
-    ``clearance_m`` as for ``find_throats``."""
+    to the lead point first (backing out to line up); any other throat with an end of
+    the path in or at it (the goal there, the robot between the jambs) is left as it
+    is. Points (n, 2) in, points out. ``clearance_m`` as for ``find_throats``."""
     pts = np.asarray(points, dtype=float)
     cost = check_cost_grid(cost_grid)
     leads = tuple(lead_m) if isinstance(lead_m, (tuple, list)) else (lead_m,)
@@ -343,9 +352,10 @@ def _splice(dense, throat: Throat, cost, geometry, lead_m):
     # nearer than that, the path's own end, if it lies beyond the lead (a replan
     # close to the throat still gets the straight approach from its start)
     approach = [a]
+    along, across, _ = axis_frame(throat, *dense[0], 0.0)
     if not len(before) and first > 0 and to_centre[0] >= lead_m + res:
         before = np.array([0])
-    elif not len(before) and (dense[0] - centre) @ axis <= -res:
+    elif not len(before) and along <= -res:
         # the path starts in the mouth, before the middle (a replan with the robot held
         # there). Left as it was, the shortcut's line stays wherever the robot stands,
         # off the middle by the estimate's and the map's few cm, and the controller's
@@ -353,14 +363,12 @@ def _splice(dense, throat: Throat, cost, geometry, lead_m):
         # axis it goes straight on through the middle; beside it, back to the lead point
         # on the axis first, where the controller lines up (crossing.py); straight
         # from beside the axis to the middle, it entered at 10 degrees and touched
-        off = dense[0] - centre
-        offset = abs(float(axis[0] * off[1] - axis[1] * off[0]))
-        if offset <= MOUTH_BESIDE_MAX_M:
+        if abs(across) <= MOUTH_BESIDE_MAX_M:
             # farther beside, the line-up's sideways step in the mouth (crossing.py: 3 cm
             # ahead of the robot) overshot, turning, and touched the jamb's corner in
             # the flank's blind spot (bench-motion, 9.4 cm beside the mapped axis)
             before = np.array([0])
-        if offset <= MOUTH_AXIS_TOLERANCE_M:
+        if abs(across) <= MOUTH_AXIS_TOLERANCE_M:
             approach = []
     if not len(after) and last < len(dense) - 1 and to_centre[-1] >= lead_m + res:
         after = np.array([len(dense) - 1])
