@@ -177,10 +177,14 @@ def test_a_path_from_the_mouth_of_a_throat_goes_back_to_line_up_or_straight_on()
     on through the middle; past the middle, or more than 5 cm beside the axis, it is left
     as it is."""
     occ, geo, cs = _gap_world()
-    r = cs.config.inflation_radius_m
     radius = cs.config.robot_radius_m
+
+    def through(path):
+        return straight_through_throats(path, cs.cost, occ >= OCCUPIED, geo,
+                                        cs.config.inflation_radius_m, 0.04, 0.2)
+
     beside = np.array([[1.80, 1.46], [3.0, 1.46]])      # on passable cells
-    out = straight_through_throats(beside, cs.cost, occ >= OCCUPIED, geo, r, 0.04, 0.2)
+    out = through(beside)
     assert out[0] == pytest.approx([1.80, 1.46]) and out[-1] == pytest.approx([3.0, 1.46])
     assert out[1] == pytest.approx([1.80, 1.50])           # the lead point, on the axis
     dense = densify(out[1:], 0.005)
@@ -190,17 +194,15 @@ def test_a_path_from_the_mouth_of_a_throat_goes_back_to_line_up_or_straight_on()
     line = [clearance_at(cs, x, 1.46) - radius for x in np.arange(1.8, 2.2, 0.005)]
     assert min(rim) > 0.0 > min(line)                      # the disc fits; not beside it
     near_axis = np.array([[1.80, 1.485], [3.0, 1.485]])
-    out = straight_through_throats(near_axis, cs.cost, occ >= OCCUPIED, geo, r, 0.04, 0.2)
+    out = through(near_axis)
     assert out[0] == pytest.approx([1.80, 1.485]) and out[1] == pytest.approx([2.0, 1.5])
     beyond = np.array([[2.02, 1.5], [3.0, 1.46]])
-    assert np.array_equal(
-        straight_through_throats(beyond, cs.cost, occ >= OCCUPIED, geo, r, 0.04, 0.2), beyond)
+    assert np.array_equal(through(beyond), beyond)
     # farther than 5 cm beside, the line-up's sideways step in the mouth is not asked for
     # (a bench-motion contact from 9.4 cm): left as it is, 4 cm beside it is taken
     for y, moved in ((1.44, False), (1.46, True)):
         path = np.array([[1.80, y], [1.85, 1.50], [3.0, 1.50]])
-        out = straight_through_throats(path, cs.cost, occ >= OCCUPIED, geo, r, 0.04, 0.2)
-        assert (not np.array_equal(out, path)) is moved
+        assert (not np.array_equal(through(path), path)) is moved
 
 
 def test_one_wall_or_a_wide_gap_is_no_throat():
