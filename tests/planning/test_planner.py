@@ -869,6 +869,26 @@ def test_a_probe_through_a_gap_mapped_too_narrow_goes_straight_through_its_middl
         assert np.abs(straight[:, 1] - 1.45).max() < 1e-6, pose
 
 
+def test_a_probe_through_an_uneven_gap_goes_through_the_middle_of_its_pinch():
+    # the gap is 8 cells (0.40 m) in the wall, but the sonars' arcs mapped a cell in
+    # front of the south jamb's face: there it is 7 (0.35 m, y 1.35 .. 1.70), too narrow
+    # for the strict plan, wide enough for the 0.33 m body. The straightened probe runs
+    # through the pinch's middle, 1 cm from the cells a side, so the controller's check
+    # at a passage's margin lets it through; through the middle of the jambs' faces it
+    # ran 1.2 cm south of that, and the check held the robot at the jamb (bench-motion,
+    # motion_passages seed 0: five times, then the goal timed out)
+    occ = walled()
+    occ[26:34, 39:41] = 0                   # y 1.30 .. 1.70
+    occ[26, 38] = OCCUPIED                  # x 1.90 .. 1.95, y 1.30 .. 1.35
+    for pose, goal in (((0.5, 1.5, 0.0), (3.5, 1.5)), ((1.0, 0.9, 0.0), (3.0, 2.1))):
+        p, u = ready(occ, pose=pose, goal=goal)
+        assert u.status.endswith('probe=1'), pose
+        pinch = crossing(u.path, 1.90, 1.95)
+        assert np.abs(pinch[:, 1] - 1.525).max() < 0.003, pose
+        # a predictive check keeping 5 mm of rim clearance drives it through the wall
+        assert stop_before_obstacle(u.path, occ, rim_m=0.005)[0] > 2.3, pose
+
+
 def test_probe_prefers_a_partly_reopened_gap_to_solid_wall():
     # the robot looked at the gap from the side: its middle four cells are no longer
     # occupied (uncertain), only the jambs' inflation still closes it for the strict plan
