@@ -1069,6 +1069,13 @@ def test_a_probe_stopped_far_short_of_its_crossing_leaves_no_probe_mark():
     assert 'no probe mark' in u.message and 'probe_mark_reach_m' in u.message
     assert u.status.endswith('probe=1')
     assert crossing(u.path, 1.95, 2.05)[0, 1] == pytest.approx(first)
+    # nor from 0.7 m: the marks made where the robot stood and looked at the crossing
+    # were 0.24-0.42 m from it in bench-motion runs; one 0.71 m off, the robot held
+    # beside its approach by a cell the map had grown there, marked the passage's middle
+    p.update_pose(1.27, 1.5, 0.0, 4.5)
+    p.on_controller_status(f'BLOCKED goal={end_of(u.path)}', 4.6)
+    u = p.step(4.6)
+    assert p.probe_marks == [] and 'no probe mark' in u.message
     # from 0.3 m (in front of the wall's inflation) the same report marks it
     p.update_pose(*stop_before_obstacle(u.path, occ), 0.0, 5.0)
     p.on_controller_status(f'BLOCKED goal={end_of(u.path)}', 8.0)
@@ -1131,6 +1138,29 @@ def test_probe_replans_count_against_max_probes_not_max_replans():
         u = p.step(t)
     assert p.replans == 4 and p.probes == 4
     assert u.status == 'UNREACHABLE goal=3.500,1.500 reason=no_path'
+
+
+def test_a_probe_replanned_through_its_crossing_before_the_look_is_the_same_probe():
+    # a new map blocks the probe path's floor stretch before the robot has looked at the
+    # crossing: the replan's probe crosses where the last one did, and is the same probe
+    # (a retry, in max_replans), not one more of max_probes; a bench-motion goal used up
+    # its six probes that way, four of them through one crossing, and timed out
+    occ = walled()
+    p, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5),
+                 config=PlannerConfig(min_replan_period_s=0.0))
+    assert u.status.endswith('replans=0 probe=1') and p.probes == 1
+    first = crossing(u.path, 1.95, 2.05)[:, 1].mean()
+    occ[29:31, 22:24] = OCCUPIED            # a box on the floor at x 1.1 .. 1.2
+    p.update_map(occ, GEO, 1.0)
+    u = p.step(1.0)
+    assert u.status.endswith('replans=1 probe=1')
+    assert abs(crossing(u.path, 1.95, 2.05)[:, 1].mean() - first) < 0.45
+    assert p.probes == 1 and 'again, through the crossing not yet looked at' in u.message
+    # looked at and held there (BLOCKED): the next probe crosses elsewhere and counts
+    p.update_pose(*stop_before_obstacle(u.path, occ), 0.0, 2.0)
+    p.on_controller_status(f'BLOCKED goal={end_of(u.path)}', 5.0)
+    u = p.step(5.0)
+    assert u.status.endswith('replans=2 probe=1') and p.probes == 2
 
 
 def test_goal_in_a_closed_pen_ends_unreachable_after_at_most_max_probes():
@@ -1231,7 +1261,8 @@ def test_probe_path_is_blocked_only_by_cells_closed_off_its_crossing():
     p.update_map(occ, GEO, 2.0)
     assert p.needs_replan(2.0) == 'path_blocked'
     u = p.step(2.0)
-    assert u.status.endswith('replans=1 probe=1') and p.probes == 2
+    # through the same crossing, not yet looked at: the same probe
+    assert u.status.endswith('replans=1 probe=1') and p.probes == 1
     dense = np.array([a + (b - a) * t for a, b in zip(u.path[:-1, :2], u.path[1:, :2])
                       for t in np.linspace(0, 1, 26)])
     assert np.hypot(dense[:, 0] - 1.1, dense[:, 1] - 1.5).min() > 0.1 + 0.185 - RES
@@ -1257,7 +1288,7 @@ def test_collision_marks_stay_impassable_for_probes():
     p, u = ready(walled(), goal=(3.5, 1.5), config=PlannerConfig(min_replan_period_s=0.0))
     p.add_obstacle_mark(1.90, 1.525, 1.0)
     u = p.step(1.0)
-    assert u.status.endswith('probe=1') and p.probes == 2
+    assert u.status.endswith('probe=1') and p.probes == 1     # beside it: the same probe
     dense = np.array([a + (b - a) * t for a, b in zip(u.path[:-1, :2], u.path[1:, :2])
                       for t in np.linspace(0, 1, 26)])
     assert np.hypot(dense[:, 0] - 1.90, dense[:, 1] - 1.525).min() >= 0.08 + 0.185 - RES

@@ -128,7 +128,10 @@ ahead some seconds.
 4. At most ``max_probes`` probe plans per goal, then ``UNREACHABLE reason=no_path`` and
    an empty path. Replans that end in a probe plan count against max_probes, not
    max_replans: probing is bounded on its own, and a goal that needed many replans
-   while the map grew still gets its probes. Probe marks belong to their goal. Once a
+   while the map grew still gets its probes. A probe plan through the crossing of the
+   probe before it, which a new map or a deviation interrupted before its look (the
+   middles of their crossings within 2 (radius + margin + THROAT_SLACK_M)), is that
+   probe again: a retry, counted in max_replans. Probe marks belong to their goal. Once a
    goal has probed, its PLANNED lines end with ``probe=0|1``; goals that never probe
    print the contract's line unchanged (the goal sequencer matches only the first word
    and goal=).
@@ -239,8 +242,10 @@ class PlannerConfig:
     goal_confirm_m: float = 1.0         # a blocked goal farther than this is probed too
     probe_mark_radius_m: float = 0.15   # looked-at wall: its occupied cells this near a
                                         # probe mark are confirmed (no later probe crosses)
-    probe_mark_reach_m: float = 0.8     # a probe mark only this near the robot: a stop
-                                        # farther from the cells was no look at them
+    probe_mark_reach_m: float = 0.5     # a probe mark only this near the robot: a stop
+                                        # farther from the cells was no look at them (95
+                                        # marks in bench-motion runs: 94 at 0.24-0.42 m,
+                                        # one at 0.71 m, held beside the approach)
     probe_commit_m: float = 0.6         # a robot this near a probe's crossing finishes
                                         # looking before it takes a strict plan longer
                                         # than the probe's rest by more than this (the
@@ -885,6 +890,10 @@ class GoalPlanner:
         # probe_detour_factor), and the goal timed out exploring up there.
         keep = (self.probing and reason not in PROBE_LOOKED and self.path is not None
                 and self._looking_at_crossing())
+        # the crossing of a probe the map or a deviation interrupted before its look:
+        # a new probe plan through it again is the same probe, not one more
+        unlooked = (self._probe_crossing if self.probing and reason not in PROBE_LOOKED
+                    else None)
         try:
             r = self.plan(now=now, allow_probe=allow_probe, detour_factor=1.0 if keep else None)
         except Unreachable as err:
@@ -899,12 +908,20 @@ class GoalPlanner:
         self.state, self.reason = PLANNED, ''
         self.probing = r.probe
         if r.probe:
-            self.probes += 1
-            self._probe_replans += bool(reason) and not exploring  # max_probes bounds it
             strict = (f'a detour costing {r.detour_cost:.1f}' if r.detour_cost
                       else 'no_path')
-            notes.append(f'strict plan: {strict}; probe {self.probes}/'
-                         f'{self.config.max_probes} across believed-occupied cells')
+            if self._same_crossing(unlooked):
+                # max_replans bounds these, as any retry: the map moving under a probe
+                # path as the robot drives along a wall used up all six probes of a
+                # bench-motion goal on two crossings, four plans through one of them
+                notes.append(f'strict plan: {strict}; probe {self.probes}/'
+                             f'{self.config.max_probes} again, through the crossing not '
+                             'yet looked at')
+            else:
+                self.probes += 1
+                self._probe_replans += bool(reason) and not exploring  # max_probes bounds it
+                notes.append(f'strict plan: {strict}; probe {self.probes}/'
+                             f'{self.config.max_probes} across believed-occupied cells')
         if r.start_snap_m:
             notes.append(f'start in the inflated zone: searching from a passable cell '
                          f'{r.start_snap_m:.2f} m away')
@@ -941,6 +958,16 @@ class GoalPlanner:
         return Update(self.status_line(), r.poses,
                       f'replan (probe_opened): the map opened the way, strict plan of '
                       f'{len(r.poses)} poses, {r.length_m:.2f} m, {r.plan_time_ms:.0f} ms')
+
+    def _same_crossing(self, before) -> bool:
+        """Does the new probe plan cross where ``before`` (an earlier probe's crossing
+        cells, or None) did: their middles within a throat's width (2 (radius + margin
+        + THROAT_SLACK_M)) of each other?"""
+        now = self._probe_crossing
+        if before is None or now is None or not len(before) or not len(now):
+            return False
+        pair = 2.0 * (self.config.cspace.inflation_radius_m + THROAT_SLACK_M)
+        return math.dist(before.mean(axis=0), now.mean(axis=0)) <= pair
 
     def _looking_at_crossing(self) -> bool:
         """Is the robot within probe_commit_m of the middle of the probe's crossing?"""

@@ -157,7 +157,7 @@ astar_planner:
     probe_detour_factor: 1.3      # probe, too, where the strict plan costs 1.3x the probe plan
     goal_confirm_m: 1.0           # a blocked goal farther than this is probed, not given up
     probe_mark_radius_m: 0.15     # occupied cells this near a probe mark: confirmed, not probed again
-    probe_mark_reach_m: 0.8       # a probe mark only on cells this near the robot when it stopped
+    probe_mark_reach_m: 0.5       # a probe mark only on cells this near the robot when it stopped
     probe_commit_m: 0.6           # this near a probe crossing: finish looking before a strict detour
     check_period_s: 0.1           # wall s between checks for a replan the rate limit deferred
     diagnostics_period_s: 1.0     # wall s between /diagnostics
