@@ -966,8 +966,11 @@ class GoalPlanner:
         now = self._probe_crossing
         if before is None or now is None or not len(before) or not len(now):
             return False
-        pair = 2.0 * (self.config.cspace.inflation_radius_m + THROAT_SLACK_M)
-        return math.dist(before.mean(axis=0), now.mean(axis=0)) <= pair
+        return math.dist(before.mean(axis=0), now.mean(axis=0)) <= self._gap_width_m()
+
+    def _gap_width_m(self) -> float:
+        """The widest gap find_throats calls a throat: points this near belong to one."""
+        return 2.0 * (self.config.cspace.inflation_radius_m + THROAT_SLACK_M)
 
     def _looking_at_crossing(self) -> bool:
         """Is the robot within probe_commit_m of the middle of the probe's crossing?"""
@@ -1013,7 +1016,7 @@ class GoalPlanner:
             # ahead sat in the passage's middle and closed it for the goal (timeout)
             return (f'the robot stopped {reach:.2f} m before the probe\'s believed-occupied '
                     f'cells, farther than probe_mark_reach_m: no probe mark')
-        pair = 2.0 * (self.config.cspace.inflation_radius_m + THROAT_SLACK_M)
+        pair = self._gap_width_m()
         if not on_line and any(math.dist(point, m) <= pair for m in self._probe_marks):
             # the line through a gap is open and a jamb holds the robot, beside a mark
             # made at this gap before: the map narrowed the gap at its edges, which the
