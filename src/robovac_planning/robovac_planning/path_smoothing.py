@@ -280,7 +280,9 @@ def _throat(dense, group, tree, cells, res, reach) -> Throat | None:
     half = float((side[side > 0].min() - side[side < 0].max() - res) / 2.0)
     if half <= res:
         return None                         # no gap: a path across a wall (a probe's)
-    centre, half, side = _pinch(near, centre, axis, reach, res, half, side)
+    pinch = _pinch(near, centre, axis, reach, res)
+    if pinch is not None:
+        centre, half, side = pinch
     jamb = near[np.abs(np.abs(side) - half - res / 2.0) <= 0.51 * res]
     deep = (jamb - centre) @ axis
     thickness = float(deep.max() - deep.min() + res) if len(jamb) else res
@@ -288,7 +290,7 @@ def _throat(dense, group, tree, cells, res, reach) -> Throat | None:
                   thickness)
 
 
-def _pinch(near, centre, axis, reach, res, half, side):
+def _pinch(near, centre, axis, reach, res):
     """(centre, half, side) of a throat moved across its axis to the middle of its
     pinch: the nearest cells on either side of the axis among those within ``reach``
     of the middle along it, which a disc going along the axis passes. Where the
@@ -297,18 +299,18 @@ def _pinch(near, centre, axis, reach, res, half, side):
     disc less room at the pinch than the gap has: bench-motion, motion_passages seed
     0, a 0.35 m mapped gap (1 cm a side) whose faces' mean lay 1.2 cm south of its
     middle; the controller's check held the robot there five times and the goal timed
-    out. ``side`` becomes the cells' offsets across the axis. Unchanged where either
-    side has no such cell or the pinch leaves less than a cell."""
+    out. ``side``: the cells' offsets across the axis from the new centre. None where
+    either side has no such cell or the pinch leaves less than a cell."""
     left = np.array([-axis[1], axis[0]])
     rel = near - centre
     along, across = rel @ axis, rel @ left
     beside = np.abs(along) <= reach
     pos, neg = across[beside & (across > 0)], across[beside & (across < 0)]
     if not (len(pos) and len(neg)):
-        return centre, half, side
+        return None
     gap_half = float((pos.min() - neg.max() - res) / 2.0)
     if gap_half <= res:
-        return centre, half, side
+        return None
     shift = float((pos.min() + neg.max()) / 2.0)
     return centre + shift * left, gap_half, across - shift
 
