@@ -1,7 +1,8 @@
 """How well the controller's jamb fix (crossing.JambFix) would have measured the
 estimate's lateral drift in recorded crossings of bench-motion's passage.
 
-    .venv/bin/python benchmarks/jamb_fix.py RUN_FOLDER [...] [--mapped] [half_width=0.20]
+    .venv/bin/python benchmarks/jamb_fix.py RUN_FOLDER [...] [--mapped | --planned]
+                                                    [half_width=0.20]
                                                     [NAME=VALUE ...]
 
 RUN_FOLDERs are bench-motion runs of motion_passages (bag/, ground_truth.csv,
@@ -11,10 +12,14 @@ ground-truth pose, its axis the way the estimate faces (east or west); each bag'
 /sonar/left and /sonar/right readings are fed to a JambFix with the estimate's pose
 at their stamp, as the pid_controller feeds it. ``half_width`` is the throat's half
 width the fix is given (the map's 0.40 m gap: 0.20; the world's is 0.215).
-``--mapped``: the fix gets the throat the controller would: ``find_throats`` on the
+``--mapped``: the fix gets a throat of the map: ``find_throats`` on the
 bag's latest /map along a line through the passage's middle (none where the map has
 no throat there), so the map's errors (a gap narrowed by the arcs, a jamb smeared
-along the axis) are in play. NAME=VALUE overrides a CrossingConfig field.
+along the axis) are in play. ``--planned``: the throat the controller had, the first
+``find_throats`` finds along each /plan on the configuration space of the latest /map
+before it (``MotionController._approach``), so a probe path's crossing off the gap's
+line and the map of the moment are in play too. NAME=VALUE overrides a CrossingConfig
+field.
 
 The fix is right when the controller, steering the corrected pose onto the throat's
 axis, puts the robot on the true passage's axis: when it equals the estimate's offset
@@ -37,7 +42,7 @@ from pathlib import Path
 import numpy as np
 from lockstep_runs import bag_messages, grid_of, read_ground_truth, to_odom
 from robovac_planning.crossing import CrossingConfig, JambFix, axis_frame
-from robovac_planning.config_space import CSpaceConfig
+from robovac_planning.config_space import CSpaceConfig, inflate
 from robovac_planning.path_smoothing import THROAT_SLACK_M, Throat, find_throats
 from robovac_planning.safety import SafetyConfig
 from robovac_sim.evaluation import to_frame
@@ -50,8 +55,8 @@ def parse(args):
     fields = {f.name: f for f in dataclasses.fields(CrossingConfig)}
     for a in args:
         name, sep, value = a.partition('=')
-        if a == '--mapped':
-            mapped = True
+        if a in ('--mapped', '--planned'):
+            mapped = a[2:]
         elif not sep:
             runs.append(Path(a))
         elif name == 'half_width':
@@ -79,7 +84,22 @@ def mapped_throats(grid, middle, east) -> dict:
     return out
 
 
-def replay(run: Path, half: float, config: CrossingConfig, mapped: bool = False):
+def planned_throat(plan, grid):
+    """The first throat find_throats finds along the /plan ``plan`` on the configuration
+    space of the /map ``grid`` (None: none, or no map yet), as the controller's
+    _approach takes it."""
+    if grid is None or len(plan.poses) < 2:
+        return None
+    occupancy, geometry = grid_of(grid)
+    cspace = inflate(occupancy, geometry, CSpaceConfig())
+    points = np.array([(p.pose.position.x, p.pose.position.y) for p in plan.poses])
+    reach = cspace.config.inflation_radius_m + THROAT_SLACK_M
+    _, found = find_throats(points, cspace.clearance_m <= 0.0, geometry, reach,
+                            cspace.clearance_m)
+    return found[0] if found else None
+
+
+def replay(run: Path, half: float, config: CrossingConfig, mapped=False):
     """(fix rows (fix, right fix), crossings, crossings with a fix) of one run."""
     gtw = read_ground_truth(run)
     origin = tuple(gtw[0, 1:4])
@@ -91,14 +111,22 @@ def replay(run: Path, half: float, config: CrossingConfig, mapped: bool = False)
     true = {+1: Throat(tuple(middle), tuple(east), half, (0, 0)),
             -1: Throat(tuple(middle), tuple(-east), half, (0, 0))}
     given = dict(true) if not mapped else {+1: None, -1: None}
+    latest_map = None
     safety = SafetyConfig()
     fix = JambFix(config, safety.sonars['left'], safety.sonars['right'],
                   safety.robot_radius_m)
     rows, fixed_before = [], []
-    topics = ['/sonar/left', '/sonar/right'] + (['/map'] if mapped else [])
+    topics = ['/sonar/left', '/sonar/right'] + (['/map', '/plan'] if mapped else [])
     for topic, _, msg in bag_messages(run / 'bag', topics):
         if topic == '/map':
-            given = mapped_throats(msg, middle, east)
+            latest_map = msg
+            if mapped == 'mapped':
+                given = mapped_throats(msg, middle, east)
+            continue
+        if topic == '/plan':
+            if mapped == 'planned':
+                throat = planned_throat(msg, latest_map)
+                given = {+1: throat, -1: throat}
             continue
         t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         j, i = np.searchsorted(est[:, 0], t), np.searchsorted(gt[:, 0], t)
@@ -107,6 +135,11 @@ def replay(run: Path, half: float, config: CrossingConfig, mapped: bool = False)
         pose = tuple(est[j, 1:4])
         side = +1 if math.cos(pose[2] - math.atan2(east[1], east[0])) >= 0 else -1
         throat = given[side]
+        if mapped == 'planned' and throat is not None:
+            if math.dist(throat.centre, middle) > 0.15:
+                throat = None               # a throat of the path, not the passage
+            else:                           # the true throat the way the plan goes
+                side = +1 if float(np.dot(throat.axis, east)) >= 0 else -1
         fix.set_throat(throat)
         if throat is None:
             continue
@@ -147,7 +180,8 @@ def main(argv=None) -> int:
         print(f'{run}: crossings {crossings}, with a fix {with_fix}; readings fixed '
               f'{len(r)}, median |fix - right| {median:.2f} cm')
     r = np.array(all_rows) if all_rows else np.zeros((0, 2))
-    given = "the map's throat" if mapped else f'half_width {half} m'
+    given = {'mapped': "the map's throat", 'planned': "the plan's throat"}.get(
+        mapped, f'half_width {half} m')
     print(f'\n{n_fix} of {n_cross} crossings had a fix 0.12-0.2 m before the middle '
           f'({given})')
     if len(r):

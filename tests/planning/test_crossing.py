@@ -48,10 +48,10 @@ def test_corner_fix_finds_the_estimates_lateral_drift(drift, heading):
     readings = approach((1.45, 1.50 - drift), drift, heading=heading)
     fit = corner_fix(readings, THROAT, SONARS)
     assert fit is not None
-    face, across, used, rms = fit
+    face, across, used, rms, across_std = fit
     assert across == pytest.approx(drift, abs=2e-3)
     assert face == pytest.approx(-0.05, abs=2e-3)
-    assert used >= 5 and rms < 1e-3
+    assert used >= 5 and rms < 1e-3 and across_std < 0.005
 
 
 def test_corner_fix_needs_both_jambs_and_drops_stray_echoes():
@@ -204,18 +204,22 @@ def test_the_fix_needs_ranges_from_a_moving_robot_on_a_throat_as_wide_as_it():
     for name, r, est in standing:
         fix.add_range(name, r, 0.0, est)
     assert fix.fits == 0 and fix.fix((1.62, 1.5, 0.0)) == 0.0
-    # without the rule the same ranges give a fit
-    free = JambFix(CrossingConfig(), LEFT, RIGHT)
+    # without the rule the same ranges give a fit, unless the shift's standard error
+    # is tested too (test_a_fit_whose_shift_only_the_maps_half_width_decides_is_no_fix)
     import robovac_planning.crossing as crossing_module
     span, place = crossing_module.MIN_SPAN_M, crossing_module.SAME_PLACE_M
+    fits = {}
     try:
         crossing_module.MIN_SPAN_M = crossing_module.SAME_PLACE_M = 0.0
-        free.set_throat(THROAT)
-        for name, r, est in standing:
-            free.add_range(name, r, 0.0, est)
+        for std in (1.0, CrossingConfig().max_shift_std_m):
+            free = JambFix(CrossingConfig(max_shift_std_m=std), LEFT, RIGHT)
+            free.set_throat(THROAT)
+            for name, r, est in standing:
+                free.add_range(name, r, 0.0, est)
+            fits[std] = free.fits
     finally:
         crossing_module.MIN_SPAN_M, crossing_module.SAME_PLACE_M = span, place
-    assert free.fits > 0
+    assert fits[1.0] > 0 and fits[CrossingConfig().max_shift_std_m] == 0
     # driving on from there, it measures
     for name, r, est in approach((1.45, 1.45), 0.05):
         fix.add_range(name, r, 0.0, est)
@@ -226,6 +230,40 @@ def test_the_fix_needs_ranges_from_a_moving_robot_on_a_throat_as_wide_as_it():
     for name, r, est in approach((1.45, 1.45), 0.05):
         narrow.add_range(name, r, 0.0, est)
     assert narrow.fits == 0 and narrow.fix((1.70, 1.55, 0.0)) == 0.0
+
+
+def test_a_fit_whose_shift_only_the_maps_half_width_decides_is_no_fix():
+    """The first ranges of an approach, 0.38-0.30 m out, see mostly the wall's front
+    face: the fit's shift then rests on the half width the map gives. A bench-motion
+    probe's map had the 0.43 m passage at 0.35 m, and the fix from such ranges, 6-7 cm
+    off, steered the robot to 4 mm from the jamb; later fits started from it and kept it.
+    Here the map's gap (half width 0.175, middle y 1.5) is narrowed 2.5 cm on one side
+    and 5.5 cm on the other, so the true middle is 1.5 cm to the left: a fit with the
+    shift's standard error above max_shift_std_m is not taken, and the nearer ranges
+    then fix it within a millimetre."""
+    mapped = Throat((2.0, 1.5), (1.0, 0.0), 0.175, (0, 0))
+
+    def drive(config, to_x):
+        fix = JambFix(config, LEFT, RIGHT, 0.165)
+        fix.set_throat(mapped)
+        for k in range(int(round((to_x - 1.62) / 0.025)) + 1):
+            pose = (1.62 + 0.025 * k, 1.5, 0.0)
+            for name, r in side_sonar_ranges(pose, SONARS, y_left=1.73, y_right=1.30).items():
+                fix.add_range(name, r, 0.0, pose)
+        return fix
+
+    far = drive(CrossingConfig(), 1.70)
+    readings = list(far._readings)
+    first = next(f for f in (corner_fix(readings[:k], mapped, SONARS, 0.08)
+                             for k in range(4, len(readings) + 1)) if f is not None)
+    assert first[1] - 0.015 > 0.03 and first[4] > CrossingConfig().max_shift_std_m
+    assert far.fix((1.70, 1.5, 0.0)) == 0.0
+    near = drive(CrossingConfig(), 1.76)
+    assert near.fix((1.76, 1.5, 0.0)) == pytest.approx(0.015, abs=1e-3)
+    # without the test the far fit is taken, and the nearer ranges keep it
+    for to_x in (1.70, 1.76):
+        off = drive(CrossingConfig(max_shift_std_m=1.0), to_x).fix((to_x, 1.5, 0.0))
+        assert off - 0.015 > 0.02
 
 
 def test_the_fix_takes_ranges_only_on_a_straight_approach():
@@ -252,6 +290,7 @@ def test_axis_frame_and_config_checks():
     back = Throat((2.0, 1.5), (-1.0, 0.0), 0.2, (0, 0))
     assert axis_frame(back, 2.3, 1.55, math.pi) == pytest.approx((-0.3, -0.05, 0.0))
     for bad in ({'approach_min_m': 0.5}, {'min_readings': 30}, {'window_readings': 0},
-                {'max_fix_m': -1.0}, {'enabled': 1}, {'max_rms_m': math.nan}):
+                {'max_fix_m': -1.0}, {'enabled': 1}, {'max_rms_m': math.nan},
+                {'max_shift_std_m': 0.0}):
         with pytest.raises(PlanningConfigError):
             CrossingConfig(**bad)

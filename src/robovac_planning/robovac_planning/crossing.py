@@ -50,6 +50,18 @@ controller then does two things there:
    than the robot gets no fix: 90 % within 2 cm, 0.9 % more than 3 cm off (3.8 %
    without the fix on those readings), on fewer readings (1316 against 4350).
 
+   The same weakness came back on a moving robot: the first ranges of an approach,
+   0.37-0.27 m out, see mostly the wall's front face, and with four or five of them
+   the shift again rests on the map's half width. In a bench-motion probe (2026-12-25)
+   the map had the 0.43 m passage at 0.35 m; two such fits 6-7 cm off agreed, were
+   taken, and the fits after started from them and kept the shift (-5.4 cm on entering),
+   which took the rim to 4 mm from the jamb. So a fit is taken only where its shift is
+   determined: its standard error (the Gauss-Newton's normal matrix with the half
+   width's prior, RANGE_STD_M a range) at most max_shift_std_m. The wrong fits had
+   2.1 cm, the right ones nearer 0.25 cm; replayed on that bag's ranges with the
+   throat the controller had, the first fix taken is then -0.2 cm (the right one
+   +0.1 cm).
+
 Pure numpy: no rclpy. The sonar mounts are ``safety.SonarMount``.
 """
 from __future__ import annotations
@@ -81,6 +93,7 @@ class CrossingConfig:
     window_readings: int = 24           # the fit is over the last this many ranges ...
     min_readings: int = 5               # ... of which this many must count
     max_rms_m: float = 0.01             # ... fitting this well (the HC-SR04: ~3 mm)
+    max_shift_std_m: float = 0.01       # ... with the shift this well determined
     max_fix_m: float = 0.08             # a larger lateral fix is no drift: ignored
     before_m: float = 0.6               # the fix applies from this far before the middle
     after_m: float = 0.35               # ... to this far beyond it
@@ -91,7 +104,8 @@ class CrossingConfig:
             raise PlanningConfigError(f'crossing.enabled must be true or false, got '
                                       f'{self.enabled!r}')
         for name in ('approach_min_m', 'approach_max_m', 'axis_tolerance_m', 'approach_speed_m_s',
-                     'max_heading_rad', 'min_depth_m', 'max_rms_m', 'max_fix_m',
+                     'max_heading_rad', 'min_depth_m', 'max_rms_m', 'max_shift_std_m',
+                     'max_fix_m',
                      'before_m', 'after_m', 'max_lateral_m'):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
@@ -251,8 +265,9 @@ def _jamb_range(row, face: float, shift: float, half_width: float, thickness: fl
 
 def corner_fix(readings, throat: Throat, mounts: dict, max_shift_m: float = 0.15,
                start=None):
-    """(face, across, used, rms): where the throat's jambs are in the estimate's frame,
-    from side-sonar ranges to them, or None.
+    """(face, across, used, rms, across_std): where the throat's jambs are in the
+    estimate's frame, from side-sonar ranges to them, and the standard error of the
+    shift; or None.
 
     ``readings``: (sonar name, range m, (x, y, theta) of the estimate at the reading),
     the names 'left' and 'right' of ``mounts`` (safety.SonarMount, base_link). In the
@@ -298,6 +313,7 @@ def corner_fix(readings, throat: Throat, mounts: dict, max_shift_m: float = 0.15
 
 
 HALF_WIDTH_STD_M = 0.02     # the map's half width of a gap, good to its cells
+RANGE_STD_M = 0.005         # a range's residual against the jamb model (HC-SR04 ~3 mm)
 
 
 def _fit(rows, across0: float, max_shift_m: float, half_width: float, thickness: float):
@@ -308,7 +324,7 @@ def _fit(rows, across0: float, max_shift_m: float, half_width: float, thickness:
     x = np.array([-0.5 * thickness, across0, half_width])
     keep = [True] * len(rows)
     h = 1e-5
-    prior_w = 0.005 / HALF_WIDTH_STD_M          # a range residual is good to ~5 mm
+    prior_w = RANGE_STD_M / HALF_WIDTH_STD_M    # a range residual is good to ~5 mm
 
     def active(x):
         """Residuals, Jacobian rows and sides of the kept readings that see their jamb."""
@@ -349,11 +365,17 @@ def _fit(rows, across0: float, max_shift_m: float, half_width: float, thickness:
             for k, row in enumerate(rows):
                 d = _jamb_range(row, x[0], x[1], x[2], thickness)
                 keep[k] = math.isfinite(d) and abs(d - row[5]) <= 0.02
-    res, _, sides = active(x)
+    res, jac, sides = active(x)
     if min(sides.count('left'), sides.count('right')) < 2:
         return None
     rms = float(np.sqrt(np.mean(res ** 2)))
-    return float(x[0]), float(x[1]), len(res), rms
+    a = np.vstack([jac, [0.0, 0.0, prior_w]])
+    info = a.T @ a
+    try:
+        cov = np.linalg.inv(info) * RANGE_STD_M ** 2
+    except np.linalg.LinAlgError:
+        return None
+    return float(x[0]), float(x[1]), len(res), rms, float(math.sqrt(max(cov[1, 1], 0.0)))
 
 
 STABLE_FIT_M = 0.01         # a fit is taken when the one before agrees this closely
@@ -427,7 +449,8 @@ class JambFix:
             return                          # from about one place: the half width decides
         fit = corner_fix(self._readings, t, self.mounts, c.max_fix_m,
                          self._fix if self._fix is not None else self._last_fit)
-        if fit is None or fit[2] < c.min_readings or fit[3] > c.max_rms_m:
+        if fit is None or fit[2] < c.min_readings or fit[3] > c.max_rms_m \
+                or fit[4] > c.max_shift_std_m:
             return
         # taken once two fits in a row agree: one more range must not move it much
         if self._last_fit is not None and abs(fit[1] - self._last_fit) <= STABLE_FIT_M:
