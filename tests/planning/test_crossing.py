@@ -161,9 +161,33 @@ def test_a_robot_past_the_vertex_beside_the_axis_goes_back_to_it():
     # 0.11 m beside the axis, 0.28 m out (bench-motion's contact): the same
     new, i = lined_up(np.vstack([[1.72, 1.39], path[2:]]), throat, (1.72, 1.39, 0.8))
     assert i == 1 and tuple(new[1]) == pytest.approx((1.65, 1.5))
-    # farther beside it than BACK_MAX_M it is not at this throat's mouth (a path that
-    # begins beyond a wall from its approach): no line-up
-    assert lined_up(np.vstack([[1.72, 1.25], path[2:]]), throat, (1.72, 1.25, 1.5)) is None
+    # farther beside it than BACK_MAX_M it is not at the mouth: it follows the path to
+    # the run's start and lines up there (here the path goes there straight)
+    new, i = lined_up(np.vstack([[1.72, 1.25], path[2:]]), throat, (1.72, 1.25, 1.5))
+    assert i == 1 and tuple(new[1]) == pytest.approx((1.65, 1.5))
+
+
+def test_a_robot_coming_down_beside_the_wall_lines_up_where_the_path_turns_onto_the_axis():
+    """A bench-motion path came down beside the inner wall, 0.32 m from its face, and
+    turned onto the passage's axis where its straight run began, 0.36 m out. The
+    robot, 1.8 m beside the axis but as far out along it as the run's start, counted
+    as past the line-up point and 'not at the mouth', so got no line-up: it cut onto
+    the axis 8 cm beside it at 0.3 rad, and crossed with 9 mm of rim to spare. It
+    lines up where the path turns, after following the path there; the path's points
+    along the wall, as far out as that point, are all kept."""
+    throat = Throat((2.0, 1.5), (1.0, 0.0), 0.20, (0, 0))
+    path = np.array([[1.64, 3.3], [1.645, 2.4], [1.638, 1.9], [1.64, 1.5], [1.75, 1.5],
+                     [2.0, 1.5], [2.35, 1.5], [3.0, 1.2]])
+    new, i = lined_up(path, throat, (1.64, 3.3, -1.57))
+    assert i == 3 and tuple(new[i]) == pytest.approx((1.64, 1.5))
+    assert np.array_equal(new[:3], path[:3])
+    assert new[i:i + 5] == pytest.approx(np.array([[1.64 + 0.1 * k, 1.5] for k in range(4)]
+                                                  + [[2.0, 1.5]]))
+    # the same from the path's second point, and from 0.15 m beside the run's start it
+    # goes straight back to it as before
+    assert lined_up(path[1:], throat, (1.645, 2.4, -1.57))[1] == 2
+    new, i = lined_up(np.vstack([[1.66, 1.65], path[3:]]), throat, (1.66, 1.65, -1.57))
+    assert i == 1 and tuple(new[1]) == pytest.approx((1.64, 1.5))
 
 
 def test_the_fix_takes_the_estimates_lateral_drift_out_near_the_throat():

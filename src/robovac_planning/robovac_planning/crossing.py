@@ -126,8 +126,8 @@ AXIS_STEP_M = 0.1           # waypoints along a throat's axis from the line-up p
 
 BESIDE_M = 0.1             # a robot past the line-up point this near the axis lines up
 BACK_MAX_M = 0.2           # where it is; up to this beside it, back at the line-up point;
-#                            farther, it is not at the mouth (a path's start beyond a wall
-#                            from the throat's approach): no line-up
+#                            farther, it is not at the mouth: it comes to the approach
+#                            along the path, and lines up at the run's start
 
 
 def line_up(points, throat: Throat, pose, config: CrossingConfig, line_up_rad: float):
@@ -144,12 +144,19 @@ def line_up(points, throat: Throat, pose, config: CrossingConfig, line_up_rad: f
     throat: the path is cut to go there first), and goes back to the run's start if
     it is up to BACK_MAX_M beside it: left there, the position controller cut from
     the robot to the axis at its look-ahead and entered obliquely (a bench-motion
-    contact, 0.11 m beside the axis 0.28 m out). From the line-up point to the middle
-    the path has a waypoint every AXIS_STEP_M on the axis. None also when the robot
-    is closer than approach_min_m, farther beside the axis (it is not at this
-    throat: one bench-motion path began 0.77 m beside a throat's axis, beyond a wall,
-    and going back to its line-up point meant driving at that wall), or already on
-    the axis and facing along it."""
+    contact, 0.11 m beside the axis 0.28 m out). A robot farther beside the axis is
+    not at the mouth, however far out it is along the axis: it comes to the approach
+    along the path, as a robot before the line-up point does, and lines up at the
+    run's start. (Driven straight back to the line-up point from there, one
+    bench-motion robot 0.77 m beside the axis drove at a wall; given no line-up, one
+    that came down beside the wall, 1.8 m beside the axis but as far out along it as
+    the run's start, cut onto the axis at 0.3 rad 8 cm beside it, too oblique for
+    the jamb fix's ranges, and crossed with 9 mm of rim to spare.) The path's
+    points before the run are kept in their order, not by how far out they lie:
+    a path along the wall lies as far out as the line-up point. From the line-up
+    point to the middle the path has a waypoint every AXIS_STEP_M on the axis. None
+    also when the robot is closer than approach_min_m, or on the axis and facing
+    along it already."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     if len(pts) < 2 or pose is None:
         return None
@@ -169,8 +176,10 @@ def line_up(points, throat: Throat, pose, config: CrossingConfig, line_up_rad: f
     if r_along > -config.approach_min_m:
         return None
     target = max(float(along[a]), -config.approach_max_m)
-    if r_along < target - 0.02:             # before it: the run's start, or a point of it
-        keep = [pts[k] for k in range(a + 1) if along[k] < target - 1e-9]
+    if r_along < target - 0.02 or abs(r_across) > BACK_MAX_M:
+        # before it, or not at the mouth: along the path to the run's start, or to a
+        # point of the run
+        keep = list(pts[:a]) + ([pts[a]] if along[a] < target - 1e-9 else [])
     else:                                   # past it
         if abs(r_across) <= tol and abs(psi) <= line_up_rad:
             return None                     # lined up already
@@ -178,8 +187,6 @@ def line_up(points, throat: Throat, pose, config: CrossingConfig, line_up_rad: f
             target = r_along + 0.03
             if target > -config.approach_min_m:
                 return None
-        elif abs(r_across) > BACK_MAX_M:
-            return None                     # not at this throat's mouth at all
         # else beside the mouth (left there by a look): back to the run's start, to stop
         # and turn there, not cut the corner
         keep = [pts[0]]
