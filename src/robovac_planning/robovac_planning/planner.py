@@ -1237,7 +1237,10 @@ class GoalPlanner:
     def _snap_start(self, cspace, start, cell):
         """Nearest passable cell to the start within start_snap_m that a straight line
         from the start reaches without crossing an occupied cell (other than those under
-        the inner half of the robot's body); None if there is none. The nearest
+        the inner half of the robot's body), and that, once out of the inflated zone,
+        stays out (a line through a grid corner touches both side cells, and one of
+        them back in the zone would block the path on the next map); None if there is
+        none. The nearest
         passable cell alone may lie across a line of drop marks: the cliff sensors of a
         robot creeping at a hole mark a bar on each side of it, and the way out is back
         between them, not over one. Cells within half the radius of the robot's centre
@@ -1255,11 +1258,16 @@ class GoalPlanner:
         geo = cspace.geometry
         body = 0.5 * cspace.config.robot_radius_m
         trodden = {geo.world_to_cell(x, y) for x, y in self._track}
+        passable = cspace.passable
         for snapped in _passable_near(cspace, start, cell, self.config.start_snap_m):
-            if not any(occupied[c] and c not in trodden
-                       and math.dist(geo.cell_to_world(*c), start) > body
-                       for c in segment_cells(cell, snapped)[1:]):
-                return snapped
+            line = segment_cells(cell, snapped)[1:]
+            if any(occupied[c] and c not in trodden
+                   and math.dist(geo.cell_to_world(*c), start) > body for c in line):
+                continue
+            out = [bool(passable[c]) for c in line]
+            if False in out[out.index(True):]:
+                continue                # out of the zone and back in (a grid corner's
+            return snapped              # side cell): path_blocked on the next map
         return None
 
     def _snap_goal(self, cspace, labels, goal, cell, component):
@@ -1390,7 +1398,9 @@ def _passable_near(cspace: ConfigurationSpace, point, cell, radius: float):
                  geo.origin_y + (yy + 0.5) * res - point[1])
     ok = cspace.passable[y0:y1, x0:x1] & (d <= radius + 1e-9)
     out = []
-    for k in np.argsort(np.where(ok, d, np.inf), axis=None):
+    # stable: equally near cells in raster order on every CPU (the default sort's
+    # SIMD kernels order ties by the machine)
+    for k in np.argsort(np.where(ok, d, np.inf), axis=None, kind='stable'):
         iy, ix = np.unravel_index(k, d.shape)
         if not ok[iy, ix]:
             break
