@@ -402,3 +402,24 @@ def test_topic_info_and_hz(robot):
     hz = run_tool(env, 'hz', '/sonar/center', '--timeout', '3').stdout
     rates = [float(line.split()[-1]) for line in hz.splitlines() if 'average rate' in line]
     assert rates and 10.0 < rates[-1] < 30.0, hz
+
+
+def test_a_sigterm_while_spin_builds_its_wait_set_still_closes_the_bag(tmp_path, monkeypatch):
+    # the race of a SIGTERM: rclpy's handler shuts the context down between spin's
+    # wait sets, and the next one raises RCLError ("the given context is not valid")
+    # rather than ExternalShutdownException; that is a normal stop, exit status 0
+    import rclpy
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+    from robovac_bringup import bag_recorder
+
+    def spin_cut_by_sigterm(node):
+        rclpy.shutdown()
+        raise rclpy_implementation.RCLError('failed to initialize wait set: the given '
+                                            'context is not valid')
+
+    monkeypatch.setattr(bag_recorder.rclpy, 'spin', spin_cut_by_sigterm)
+    bag = tmp_path / 'bag'
+    assert bag_recorder.main(['--ros-args', '-p', f'output:={bag}',
+                              '-p', "topics:=['/robovac/state']"]) == 0
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    assert meta['rosbag2_bagfile_information']['storage_identifier'] == 'mcap'

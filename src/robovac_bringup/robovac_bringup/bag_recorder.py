@@ -162,6 +162,11 @@ def main(args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # a SIGTERM that shuts rclpy down while spin builds its wait set surfaces as
+        # RCLError ("the given context is not valid"): a normal stop, the bag is closed
+        if rclpy.ok():
+            raise
     finally:
         node.close()
         node.destroy_node()
