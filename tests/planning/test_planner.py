@@ -482,7 +482,7 @@ def test_a_goal_not_reached_in_max_goal_time_s_times_out():
 def test_a_goal_s_time_budget_grows_with_its_distance_up_to_max_goal_time_s():
     """goal_time_base_s + goal_time_per_m_s per metre from the robot when the goal was
     set: a goal 1 m away (inside furniture, say) is given up after 30 + 30 s, one 3 m
-    away after the 120 s cap, not 120 s."""
+    away after 120 s, and one farther at the 140 s cap."""
     near, u = ready(pose=(2.5, 1.5, 0.0), goal=(3.5, 1.5))
     assert check_status(u.status) == 'PLANNED' and near.goal_time_budget() == 60.0
     near.update_pose(2.6, 1.5, 0.0, 59.0)           # the budget stays that of the start
@@ -490,10 +490,13 @@ def test_a_goal_s_time_budget_grows_with_its_distance_up_to_max_goal_time_s():
     u = near.step(60.5)
     assert u.status == 'UNREACHABLE goal=3.500,1.500 reason=timeout'
     assert u.warning and '60 s (1.00 m away' in u.message
-    far, _ = ready(pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5))          # 30 + 90 > 120: capped
+    far, _ = ready(pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5))          # 30 + 90
     assert far.goal_time_budget() == 120.0
     assert far.step(119.0) is None and far.state == PLANNED
     assert far.step(120.5).status.endswith('reason=timeout')
+    farther, _ = ready(pose=(0.5, 0.5, 0.0), goal=(3.5, 2.5),        # 30 + 108 (3.6 m)
+                       config=PlannerConfig(goal_time_per_m_s=40.0))  # 30 + 144: capped
+    assert farther.goal_time_budget() == 140.0
     # the pose comes after the goal: the distance is measured from the first pose
     late = GoalPlanner(PlannerConfig(goal_time_per_m_s=10.0))
     late.update_map(room(), GEO, 0.0)

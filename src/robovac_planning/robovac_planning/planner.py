@@ -220,8 +220,12 @@ class PlannerConfig:
     min_replan_period_s: float = 1.0    # replans at least this far apart
     max_replans: int = 20               # per goal; then UNREACHABLE reason=retries
     max_collisions: int = 5             # per goal; then UNREACHABLE reason=collisions
-    max_goal_time_s: float = 120.0      # sim s per goal at most; then UNREACHABLE
-                                        # reason=timeout (0: no limit) ...
+    max_goal_time_s: float = 140.0      # sim s per goal at most; then UNREACHABLE
+                                        # reason=timeout (0: no limit): a far goal's
+                                        # way may need the passage found (bench-motion's
+                                        # 5.9 m goal took 65-117 s and was given up on
+                                        # its way in at a 120 s cap); under the bench's
+                                        # 150 s, so the planner reports first ...
     goal_time_base_s: float = 30.0      # ... and at most this plus goal_time_per_m_s per
     goal_time_per_m_s: float = 30.0     # metre from the robot to the goal when it was set
                                         # (a goal inside a sofa 1.4 m away: 72 s; the

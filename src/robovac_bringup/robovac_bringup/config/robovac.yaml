@@ -147,7 +147,7 @@ astar_planner:
     min_replan_period_s: 1.0      # sim s between replans at least
     max_replans: 20               # per goal, then UNREACHABLE reason=retries
     max_collisions: 5             # per goal, then UNREACHABLE reason=collisions
-    max_goal_time_s: 120.0        # sim s per goal at most, then UNREACHABLE reason=timeout
+    max_goal_time_s: 140.0        # sim s per goal at most, then UNREACHABLE reason=timeout
                                   # (0: no limit) ...
     goal_time_base_s: 30.0        # ... and at most this plus ...
     goal_time_per_m_s: 30.0       # ... this per metre from the robot when the goal was set
