@@ -494,8 +494,8 @@ def test_a_goal_s_time_budget_grows_with_its_distance_up_to_max_goal_time_s():
     assert far.goal_time_budget() == 120.0
     assert far.step(119.0) is None and far.state == PLANNED
     assert far.step(120.5).status.endswith('reason=timeout')
-    farther, _ = ready(pose=(0.5, 0.5, 0.0), goal=(3.5, 2.5),        # 30 + 108 (3.6 m)
-                       config=PlannerConfig(goal_time_per_m_s=40.0))  # 30 + 144: capped
+    farther, _ = ready(pose=(0.5, 0.5, 0.0), goal=(3.5, 2.5),        # 3.6 m at 40 s/m:
+                       config=PlannerConfig(goal_time_per_m_s=40.0))  # 30 + 144, capped
     assert farther.goal_time_budget() == 140.0
     # the pose comes after the goal: the distance is measured from the first pose
     late = GoalPlanner(PlannerConfig(goal_time_per_m_s=10.0))

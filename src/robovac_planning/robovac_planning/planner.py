@@ -1402,8 +1402,8 @@ def _passable_near(cspace: ConfigurationSpace, point, cell, radius: float):
                  geo.origin_y + (yy + 0.5) * res - point[1])
     ok = cspace.passable[y0:y1, x0:x1] & (d <= radius + 1e-9)
     out = []
-    # stable: equally near cells in raster order on every CPU (the default sort's
-    # SIMD kernels order ties by the machine)
+    # stable: equally near cells in raster order on every CPU (the default kind does
+    # not fix the order of ties, and numpy runs it on the CPU's own SIMD kernels)
     for k in np.argsort(np.where(ok, d, np.inf), axis=None, kind='stable'):
         iy, ix = np.unravel_index(k, d.shape)
         if not ok[iy, ix]:
