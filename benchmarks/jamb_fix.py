@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 from lockstep_runs import bag_messages, grid_of, read_ground_truth, to_odom
-from robovac_planning.crossing import CrossingConfig, JambFix, axis_frame
+from robovac_planning.crossing import CrossingConfig, JambFix, axis_frame, first_throat
 from robovac_planning.config_space import CSpaceConfig, inflate
 from robovac_planning.path_smoothing import THROAT_SLACK_M, Throat, find_throats
 from robovac_planning.safety import SafetyConfig
@@ -85,18 +85,14 @@ def mapped_throats(grid, middle, east) -> dict:
 
 
 def planned_throat(plan, grid):
-    """The first throat find_throats finds along the /plan ``plan`` on the configuration
-    space of the /map ``grid`` (None: none, or no map yet), as the controller's
-    _approach takes it."""
+    """The first throat along the /plan ``plan`` on the configuration space of the
+    /map ``grid`` (None: none, or no map yet): crossing.first_throat, as the
+    controller's _approach takes it."""
     if grid is None or len(plan.poses) < 2:
         return None
-    occupancy, geometry = grid_of(grid)
-    cspace = inflate(occupancy, geometry, CSpaceConfig())
+    cspace = inflate(*grid_of(grid), CSpaceConfig())
     points = np.array([(p.pose.position.x, p.pose.position.y) for p in plan.poses])
-    reach = cspace.config.inflation_radius_m + THROAT_SLACK_M
-    _, found = find_throats(points, cspace.clearance_m <= 0.0, geometry, reach,
-                            cspace.clearance_m)
-    return found[0] if found else None
+    return first_throat(points, cspace)
 
 
 def replay(run: Path, half: float, config: CrossingConfig, mapped=False):

@@ -13,9 +13,10 @@ from robovac_planning.crossing import (
     JambFix,
     axis_frame,
     corner_fix,
+    first_throat,
     line_up,
 )
-from robovac_planning.path_smoothing import Throat, find_throats, straight_through_throats
+from robovac_planning.path_smoothing import Throat, straight_through_throats
 from jamb_sonar import side_sonar_ranges
 from robovac_planning.safety import SafetyConfig
 
@@ -81,12 +82,6 @@ def straightened(path):
     occ, geo, cs = _gap_world()
     return straight_through_throats(np.array(path), cs.cost, occ >= OCCUPIED, geo,
                                     cs.config.inflation_radius_m, lead_m=(0.35, 0.2)), cs
-
-
-def first_throat(path, cs):
-    _, throats = find_throats(path, cs.clearance_m <= 0.0, cs.geometry,
-                              cs.config.inflation_radius_m + 0.04, cs.clearance_m)
-    return throats[0] if throats else None
 
 
 LINE_UP_RAD = 0.05

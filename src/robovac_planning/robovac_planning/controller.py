@@ -64,9 +64,9 @@ import numpy as np
 
 from .collision_detector import CollisionDetector, CollisionDetectorConfig
 from .config_space import ConfigurationSpace, PlanningConfigError
-from .crossing import CrossingConfig, JambFix, axis_frame, line_up
+from .crossing import CrossingConfig, JambFix, axis_frame, first_throat, line_up
 from .motor_control import MotorControlConfig, MotorController
-from .path_smoothing import THROAT_SLACK_M, densify, find_throats
+from .path_smoothing import densify
 from .pid import PositionControlConfig, PositionController
 from .safety import SafetyConfig, SafetyLayer, clearance_at, predict_footprint_collision
 
@@ -1116,11 +1116,7 @@ class MotionController:
         if self.cspace is None or len(pts) < 2:
             self.jambs.set_throat(None)
             return pts, ()
-        cs = self.cspace
-        reach = cs.config.inflation_radius_m + THROAT_SLACK_M
-        _, throats = find_throats(pts, cs.clearance_m <= 0.0, cs.geometry, reach,
-                                  cs.clearance_m)
-        throat = throats[0] if throats else None
+        throat = first_throat(pts, self.cspace)
         self.jambs.set_throat(throat)
         if throat is None:
             return pts, ()

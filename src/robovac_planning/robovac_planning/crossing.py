@@ -73,7 +73,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config_space import PlanningConfigError
-from .path_smoothing import Throat, axis_frame
+from .path_smoothing import THROAT_SLACK_M, Throat, axis_frame, find_throats
 
 
 @dataclass(frozen=True)
@@ -128,6 +128,17 @@ BESIDE_M = 0.1             # a robot past the line-up point this near the axis l
 BACK_MAX_M = 0.2           # where it is; up to this beside it, back at the line-up point;
 #                            farther, it is not at the mouth: it comes to the approach
 #                            along the path, and lines up at the run's start
+
+
+def first_throat(points, cspace) -> Throat | None:
+    """The first throat the path ``points`` threads on the configuration space
+    ``cspace`` (config_space.ConfigurationSpace): a passage within THROAT_SLACK_M of
+    the robot's radius + margin, the one the controller lines up for and the jamb fix
+    ranges; None if there is none."""
+    reach = cspace.config.inflation_radius_m + THROAT_SLACK_M
+    _, throats = find_throats(points, cspace.clearance_m <= 0.0, cspace.geometry, reach,
+                              cspace.clearance_m)
+    return throats[0] if throats else None
 
 
 def line_up(points, throat: Throat, pose, config: CrossingConfig, line_up_rad: float):
