@@ -1245,6 +1245,46 @@ def test_a_probe_the_map_interrupts_at_its_crossing_gives_way_only_to_a_cheaper_
         p.plan(now=3.0, allow_probe=True, detour_factor=0.5)
 
 
+@pytest.mark.parametrize('near', [True, False])
+def test_a_strict_path_the_map_closes_beside_the_robot_is_looked_at_before_a_detour(near):
+    """A strict path through a 0.5 m gap in the long wall; a new map narrows the gap to
+    a 0.2 m slit (path_blocked). Through a second gap 2 m along the wall the strict
+    plan costs 1.0-1.3 times the probe through the slit: under probe_detour_factor, so a
+    fresh decision takes it. With the robot 0.4 m from the cells the map closed (within
+    probe_commit_m), it looks at them first: the probe through the slit. In
+    bench-motion (motion_passages seed 1, 3c0c8a9) the map closed the passage as the
+    robot came to its mouth, the detour went through a stretch of wall cleared from
+    afar, and the goal timed out. 1.3 m away it is a fresh decision."""
+    def wall(gap):
+        occ = long_wall()
+        occ[26:36, 39:41] = 0 if gap == 'open' else OCCUPIED    # y 1.3..1.8 ...
+        if gap == 'slit':
+            occ[29:33, 39:41] = 0                           # ... or 1.45..1.65
+        occ[72:82, 39:41] = 0                               # the second gap, y 3.6..4.1
+        return occ
+
+    start = (1.6, 1.55, 0.0) if near else (0.5, 1.55, 0.0)
+    p, u = ready(wall('open'), pose=start, config=PlannerConfig(min_replan_period_s=0.0))
+    assert u.status.endswith('replans=0') and not p.probing
+    assert (abs(crossing(u.path, 1.95, 2.05)[:, 1] - 1.55) < 0.1).all()
+    # the decision a fresh planner makes on the new map: the strict plan, which costs
+    # 1.0-1.3 times the probe
+    fresh, f = ready(wall('slit'), pose=start)
+    assert not fresh.probing and f.path[:, 1].max() > 3.5
+    looking, _ = ready(wall('slit'), pose=start, config=PlannerConfig(probe_detour_factor=1.0))
+    assert looking.probing
+    assert 1.0 < fresh.last_result.cost / looking.last_result.cost < 1.3
+    p.update_map(wall('slit'), GEO, 1.0)
+    assert p.needs_replan(1.0) == 'path_blocked'
+    u = p.step(1.0)
+    if near:
+        assert u.status.endswith('probe=1') and p.probing
+        assert (abs(crossing(u.path, 1.95, 2.05)[:, 1] - 1.55) < 0.1).all()
+    else:
+        assert check_status(u.status) == 'PLANNED' and not p.probing
+        assert u.path[:, 1].max() > 3.5                  # through the second gap
+
+
 def test_a_short_detour_is_not_probed():
     occ = long_wall()
     occ[100:198, 2:-2] = 0                  # all seen: free floor round the wall's end

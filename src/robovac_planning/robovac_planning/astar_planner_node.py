@@ -76,7 +76,8 @@ DESCRIPTIONS = {
                           'robot when the controller stopped it (nearer: it looked at them)',
     'probe_commit_m': 'a robot this near a probe crossing finishes looking before it takes '
                       'a strict plan longer than the probe path\'s rest by more than this '
-                      '(0: off)',
+                      '(0: off), and a strict path a new map closed this near is looked at '
+                      'before a detour',
     'robot_radius_m': 'robot radius',
     'margin_m': 'clearance added to the radius when inflating',
     'occupied_threshold': 'map value (percent) from which a cell is an obstacle',

@@ -109,6 +109,9 @@ ahead some seconds.
    where it closes cells away from the planned crossing ('path_blocked'); that replan,
    with the robot within ``probe_commit_m`` of the crossing, takes a strict plan only
    where it costs less than the probe plan (``detour_factor`` 1), as a new map would.
+   So does the replan of a strict path that a new map closed within ``probe_commit_m``
+   of the robot: it stands where its sonars look at the closed cells from close range,
+   and a strict plan elsewhere must cost less than looking there.
 3. When the controller reports BLOCKED or COLLISION for a probe plan, the robot has
    stood in front of the cells long enough to look (the mapper had ~3 s of sonar at
    close range, the side sonars some 0.15 m along the wall either way): a probe mark
@@ -429,6 +432,7 @@ class GoalPlanner:
         self._probe_replans = 0                 # ... of them replans (not in max_replans)
         self.exploring_replans = 0              # replans on walls found in unknown cells
         self._pending_exploring = False         # the pending replan is one of them
+        self._pending_blocked_at = None         # (x, y) where its new map closed the path
         self._revealed: set[tuple[int, int]] = set()    # cells that excused one, this goal
         self._plan_map: tuple | None = None     # (occupancy, geometry) the path was planned on
         self._track: deque = deque(maxlen=TRACK_POINTS)    # where the robot's centre went
@@ -511,7 +515,8 @@ class GoalPlanner:
             # elsewhere (on its floor stretches) block it
             blocked = self._path_blocked(cspace, self._probe_crossing if self.probing else None)
             if blocked is not None:
-                self._trigger('path_blocked', exploring=self._reveals_wall(blocked))
+                self._trigger('path_blocked', exploring=self._reveals_wall(blocked),
+                              at=blocked)
 
     def update_pose(self, x: float, y: float, yaw: float, now: float) -> None:
         """The robot's pose (odom). Non-finite values are ignored."""
@@ -810,10 +815,11 @@ class GoalPlanner:
     def _goal_text(self) -> str:
         return f'{self.goal[0]:.3f},{self.goal[1]:.3f}'
 
-    def _trigger(self, reason: str, exploring: bool = False) -> None:
+    def _trigger(self, reason: str, exploring: bool = False, at=None) -> None:
         if self._pending is None:
             self._pending = reason
             self._pending_exploring = exploring
+            self._pending_blocked_at = at
 
     def _reveals_wall(self, point) -> bool:
         """Did the path get blocked at ``point`` (x, y) by a wall found where the map the
@@ -894,6 +900,19 @@ class GoalPlanner:
         # probe_detour_factor), and the goal timed out exploring up there.
         keep = (self.probing and reason not in PROBE_LOOKED and self.path is not None
                 and self._looking_at_crossing())
+        # So too a strict path the new map closed within probe_commit_m of the robot:
+        # the robot stands where the sonars look at those cells from close range, the
+        # cheapest place to look, and a strict plan elsewhere must cost less than
+        # looking there. In a bench-motion run (motion_passages seed 1, 3c0c8a9) the map
+        # closed the passage as the robot came down the inner wall to its mouth; the
+        # fresh decision took a strict plan through a stretch of the wall cleared from
+        # afar (costing 1.04 times the probe through the passage, under
+        # probe_detour_factor), found wall there, then went round outside the room, and
+        # the goal timed out.
+        blocked_at, self._pending_blocked_at = self._pending_blocked_at, None
+        keep = keep or (not self.probing and reason == 'path_blocked'
+                        and blocked_at is not None and self.pose is not None
+                        and math.dist(blocked_at, self.pose[:2]) <= self.config.probe_commit_m)
         # the crossing of a probe the map or a deviation interrupted before its look:
         # a new probe plan through it again is the same probe, not one more
         unlooked = (self._probe_crossing if self.probing and reason not in PROBE_LOOKED

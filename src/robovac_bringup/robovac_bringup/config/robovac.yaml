@@ -158,7 +158,8 @@ astar_planner:
     goal_confirm_m: 1.0           # a blocked goal farther than this is probed, not given up
     probe_mark_radius_m: 0.15     # occupied cells this near a probe mark: confirmed, not probed again
     probe_mark_reach_m: 0.5       # a probe mark only on cells this near the robot when it stopped
-    probe_commit_m: 0.6           # this near a probe crossing: finish looking before a strict detour
+    probe_commit_m: 0.6           # this near a probe crossing, or a strict path's newly closed
+                                  # cells: look there before a strict detour
     check_period_s: 0.1           # wall s between checks for a replan the rate limit deferred
     diagnostics_period_s: 1.0     # wall s between /diagnostics
     cspace:                       # config_space.CSpaceConfig
