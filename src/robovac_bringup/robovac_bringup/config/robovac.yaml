@@ -326,6 +326,7 @@ goal_sequencer:
     goals: ['']
     goal_timeout_s: 180.0         # sim s per goal before it counts as a timeout
     settle_s: 1.0                 # sim s standing after calibration and between goals
+    resend_s: 1.0                 # sim s without a planner status naming the goal: send again
 
 bag_recorder:
   ros__parameters:

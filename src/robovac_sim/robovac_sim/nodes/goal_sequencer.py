@@ -37,6 +37,9 @@ PARAMS = [
           'timeout and the next one is sent', positive, '> 0'),
     Param('settle_s', 1.0, 'sim s to stand after calibration and between goals',
           lambda v: v >= 0, '>= 0'),
+    Param('resend_s', 1.0, 'sim s without a planner status naming the goal before it is '
+          'sent again (DDS drops a message sent before both ends have matched)',
+          positive, '> 0'),
     Param('output_dir', '', 'folder for goals.jsonl ("" writes nothing)'),
 ]
 
@@ -102,6 +105,9 @@ class GoalSequencer(Node):
         self.next_t = None              # when to send the next goal
         self.outcome = None             # (state, fields) that ended the current goal
         self.record = None
+        self.acknowledged = False       # a planner status named the goal in flight
+        self.goal_msg = None            # ... and what was sent, to send again until then
+        self.last_send_t = None
         self.mission_state.set('CALIBRATING')
 
     def _on_imu(self, _msg) -> None:
@@ -123,6 +129,8 @@ class GoalSequencer(Node):
 
     def _on_planner(self, msg: String) -> None:
         state, fields = parse_status(msg.data)
+        if self._matches(fields):
+            self.acknowledged = True
         if state in ('SUCCEEDED', 'UNREACHABLE') and self._matches(fields):
             self.outcome = self.outcome or (state, fields)
 
@@ -147,6 +155,14 @@ class GoalSequencer(Node):
             if self.outcome is not None or timed_out:
                 self._finish(('TIMEOUT', {}) if self.outcome is None else self.outcome)
                 self.next_t = t + self.p['settle_s']
+            elif not self.acknowledged and t - self.last_send_t >= self.p['resend_s']:
+                # the subscription count said the planner listens, but its reader had not
+                # matched this writer yet (a loaded machine: in one bench run all four
+                # first goals of two worlds were lost so, and timed out standing)
+                self.last_send_t = t
+                self.goal_pub.publish(self.goal_msg)
+                self.get_logger().warn(f'goal {self.index + 1}: no planner status names it '
+                                       f'after {t - self.sent_t:.1f} s: sent again')
             return
         if t + 1e-9 >= self.next_t:
             self._send_next(t)
@@ -168,7 +184,9 @@ class GoalSequencer(Node):
         msg.pose.position.x, msg.pose.position.y = gx, gy
         msg.pose.orientation.w = 1.0
         self.outcome = None
-        self.sent_t = t
+        self.acknowledged = False
+        self.goal_msg = msg
+        self.sent_t = self.last_send_t = t
         self.record = {'index': self.index, 'goal_world': list(goal), 'goal_odom': [gx, gy],
                        't_start': t, 'start_truth': list(self.truth[1:])}
         self.goal_pub.publish(msg)
