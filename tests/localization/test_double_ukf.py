@@ -785,29 +785,35 @@ def test_the_two_sensors_calibrate_gyro_bias_gyro_scale_and_wheel_curvature():
 
 def test_standing_still_the_wheels_pin_the_gyro_bias_within_seconds():
     """Still, the wheels' heading does not move (d_w neither: no travel, no turn), so any
-    gyro rate is bias. Over 8 seeds the bias estimate reached 64-87 % of the truth after
-    5 s and 80-96 % after 10 s (the heading's R, 0.019 rad, sets the pace); seed 0 is at
-    86 % and 93 %."""
+    gyro rate is bias; here without the zero-rate update (the filter is not told it
+    stands), the wheels alone. Their reading repeats, a bound, not a new measurement
+    (_repeated_heading): the heading drifts to the band's edge, 2.2 deg, and is held
+    there, and the pull brings the bias estimate to 42-59 % of the truth after 10 s and
+    69-95 % after 20 s (8 seeds; seed 0: 56 % and 85 %). Fused as new at every slow step,
+    as before, the repeats pulled harder (80-96 % after 10 s, the heading within
+    0.8 deg), and they pulled theta onto the reading's quantization error too (the test
+    below)."""
     bias = 0.01
     rng = np.random.default_rng(0)
     ukf = DoubleUkf(CFG)
     est, fast = {}, []
-    for k in range(1, round(10.0 / FAST_DT) + 1):
+    for k in range(1, round(20.0 / FAST_DT) + 1):
         ukf.fast_step(FAST_DT, rng.normal(0.0, CFG.accel_noise_std),
                       bias + rng.normal(0.0, CFG.gyro_noise_std))
         fast.append(ukf.x.copy())
         if k % K == 0:
-            assert ukf.slow_step(0.0, 0.0)
+            assert ukf.slow_step(0.0, 0.0, ticked=k == K)      # then the same reading
             est[round(k * FAST_DT, 6)] = ukf.x.copy()
     fast = np.array(fast)
-    # the heading never wanders far (measured at most 0.014 rad over 8 seeds), omega
-    # follows the gyro's noise (0.01) but its mean settles at zero (at most 0.0023)
-    assert np.max(np.abs(fast[:, TH])) < 0.03 and np.max(np.abs(fast[:, W])) < 0.06
+    # the heading is held at the band's edge (measured at most 2.93 deg over 8 seeds);
+    # omega follows the gyro's noise (0.01) but its mean settles near zero
+    assert np.max(np.abs(fast[:, TH])) < math.radians(3.5)
+    assert np.max(np.abs(fast[:, W])) < 0.06
     assert abs(np.mean(fast[len(fast) // 2:, W])) < 0.004
     assert est[1.0][BG] < 0.3 * bias                # it starts from the calibration's zero
-    assert abs(est[5.0][BG] - bias) < 0.4 * bias, est[5.0][BG]
-    assert abs(est[10.0][BG] - bias) < 0.25 * bias, est[10.0][BG]
-    assert abs(est[10.0][BG] - bias) < 3.0 * math.sqrt(ukf.P[BG, BG])
+    assert 0.35 * bias < est[10.0][BG] < bias, est[10.0][BG]
+    assert abs(est[20.0][BG] - bias) < 0.25 * bias, est[20.0][BG]
+    assert abs(est[20.0][BG] - bias) < 3.0 * math.sqrt(ukf.P[BG, BG])
     # standing still says nothing about the scale or the curvature: they stay put
     assert abs(ukf.x[SG]) < 0.1 * CFG.gyro_scale_std
     assert abs(ukf.x[KW]) < 0.1 * CFG.wheel_curvature_std
@@ -827,8 +833,9 @@ def _stand(ukf, seconds, bias, seed=0, still=True, rate=0.0, noise=CFG.gyro_nois
         w = rate(k * FAST_DT) if callable(rate) else rate
         ukf.fast_step(FAST_DT, rng.normal(0.0, CFG.accel_noise_std),
                       w + bias + rng.normal(0.0, noise), still)
-        if k % K == 0:
-            assert ukf.slow_step(0.0, 0.0 if callable(rate) else float(wrap(rate * k * FAST_DT)))
+        if k % K == 0:      # a wheels' heading that stays is the reading before again
+            assert ukf.slow_step(0.0, 0.0 if callable(rate) else float(wrap(rate * k * FAST_DT)),
+                                 ticked=not callable(rate) and rate != 0.0)
 
 
 def test_standing_still_the_zero_rate_update_reads_the_bias_in_a_second():
@@ -920,17 +927,58 @@ def test_a_body_creeping_within_a_tick_is_not_read_as_the_bias():
 def test_a_bias_beyond_the_standstill_gate_comes_back_through_the_wheels():
     """The window's gate locks the zero-rate update out while the estimate is more than
     0.008 rad/s off the bias; standing still, the wheels' unchanging heading pulls the
-    estimate in (the test above: 10 s for 80-96 % on their own), and once it is within
-    the gate the update takes over. A bias 0.015 rad/s off: no update for 2-3 s, then
-    within 0.002 of it by 5 s (4 seeds)."""
+    estimate in once the heading has drifted beyond heading_repeat_band sigmas of the
+    reading's quantization (2.2 deg: a repeated reading tells a bound, not a new
+    measurement, _repeated_heading), and once the bias is within the gate the update
+    takes over. A bias 0.015 rad/s off: no update for 2-3 s, then within 0.002 of it by
+    8-9.5 s, the heading at most 2.8 deg off on the way (4 seeds; fusing each repeat as
+    new, 2.5-3 s and 0.8 deg, but see the test below)."""
     bias = 0.015
     ukf = DoubleUkf(CFG)
     _stand(ukf, 1.0, bias, noise=0.005)
     assert ukf.health.standstill_updates == 0                # locked out at first ...
-    _stand(ukf, 4.0, bias, seed=1, noise=0.005)
+    worst = 0.0
+    for k in range(22):
+        _stand(ukf, 0.5, bias, seed=k + 1, noise=0.005)
+        worst = max(worst, abs(ukf.x[TH]))
     assert ukf.health.standstill_updates > 20                # ... not for long
     assert abs(ukf.x[BG] - bias) < 0.002, ukf.x[BG]
+    assert worst < math.radians(3.5), math.degrees(worst)
     assert is_spd(ukf.P) and ukf.health.resets == 0
+
+
+@pytest.mark.parametrize('band', [CFG.heading_repeat_band, 0.0])
+def test_a_wheels_heading_that_repeats_does_not_pull_theta_onto_its_quantization(band):
+    """The wheels' heading moves in whole ticks (2.7 deg of heading per tick of one
+    wheel). A turn on the spot that ends half a tick past one leaves the reading 1.3 deg
+    off the truth; standing still, that reading repeats with the same error at every
+    slow step. Fused as new each time (band 0) they pulled theta 1.15-1.19 deg onto it
+    in 30 s and believed theta + d_w to 0.38 deg (on a bench-motion dock, 150 s of them:
+    0.05 deg); read as a bound (the default) theta stays with the gyro, within 0.15 deg
+    of the truth, and the belief at 1.6 deg (4 seeds)."""
+    cfg = dataclasses.replace(CFG, heading_repeat_band=band)
+    tick = CFG.tick_m / CFG.wheel_base_m
+    for seed in range(2):
+        ukf, rng = DoubleUkf(cfg), np.random.default_rng(seed)
+        turn = 31.5 * tick
+        n = round(turn / FAST_DT)                 # 1 rad/s or so
+        truth = 0.0
+        for k in range(1, n + round(30.0 / FAST_DT) + 1):
+            rate = turn / (n * FAST_DT) if k <= n else 0.0
+            truth += rate * FAST_DT
+            ukf.fast_step(FAST_DT, rng.normal(0.0, CFG.accel_noise_std),
+                          rate + rng.normal(0.0, 0.005), k > n)
+            if k % K == 0:
+                reading = math.floor(truth / tick + 1e-9) * tick
+                assert ukf.slow_step(0.0, float(wrap(reading)), ticked=k <= n)
+        error = abs(float(wrap(ukf.x[TH] - truth)))
+        belief = math.sqrt(ukf.P[TH, TH] + ukf.P[D_W, D_W] + 2 * ukf.P[TH, D_W])
+        if band:
+            assert error < math.radians(0.3), math.degrees(error)
+            assert belief > math.radians(1.0), math.degrees(belief)
+        else:
+            assert error > math.radians(0.9), math.degrees(error)
+            assert belief < math.radians(0.5), math.degrees(belief)
 
 
 def _pushed_round(ukf, start, wheel_turn_rad, seconds, seed=0):

@@ -286,9 +286,9 @@ def test_double_localizer_feeds_the_wheels_cumulative_heading_and_follows_it():
     fed = []
     slow_step = loc.filter.slow_step
 
-    def spy(v, heading, dt=None):
+    def spy(v, heading, dt=None, ticked=True):
         fed.append((loc.t, v, heading, dt))
-        return slow_step(v, heading, dt)
+        return slow_step(v, heading, dt, ticked)
 
     loc.filter.slow_step = spy
     errors = []

@@ -361,6 +361,7 @@ def test_default_config_is_the_seeds():
     ('standstill_s', 0.0), ('standstill_yaw_rate_std', -0.001),
     ('standstill_gyro_gate', -0.01), ('standstill_gyro_gate', math.inf),
     ('mahalanobis_gate', -1.0), ('mahalanobis_gate', math.nan),
+    ('heading_repeat_band', -1.0), ('heading_repeat_band', math.inf),
     ('encoder_counts_per_rev', 0),
 ])
 def test_config_rejects_bad_values_naming_the_field(field, value):

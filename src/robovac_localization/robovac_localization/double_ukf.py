@@ -100,6 +100,7 @@ def make_ukf(config: LocalizationConfig, dim_z: int, hx, dt: float, fx=motion,
                                  z_mean_fn=z_mean_fn, residual_z=residual_z)
 
 
+UNUSED_R = 1e6                  # rad^2: a measurement row that carries nothing
 # What a rate gyro's reading may move: the rate and the bias it reads with the rate.
 # Every other state is held in its update (a consider update, ``DoubleUkf._schmidt``).
 GYRO_MOVES = (W, BG)
@@ -146,6 +147,7 @@ class DoubleUkf:
         self.x = np.zeros(DIM_X) if x0 is None else np.array(x0, dtype=float)
         self.P = initial_covariance(config) if p0 is None else np.array(p0, float)
         self.health = FilterHealth()
+        self._repeats = 0             # slow steps in a row without a tick (wheel_noise)
         # the gyro's last standstill_s of samples: the window the wheels saw no tick in
         self._gyro_window = deque(maxlen=max(1, round(config.standstill_s * config.fast_rate_hz)))
         self._good = (self.x.copy(), self.P.copy())
@@ -191,6 +193,27 @@ class DoubleUkf:
         x = state_add(prior[0], kc @ f.y)
         p = prior[1] - kc @ s @ k.T - k @ s @ kc.T + kc @ s @ kc.T
         return x, p
+
+    def _repeated_heading(self, z: np.ndarray, r: np.ndarray) -> tuple:
+        """The wheel measurement (z, R) of a slow step in which neither wheel ticked. Its
+        heading is the reading before again, with the same quantization error, not a new
+        draw of it: fused as new, N of them were believed N times over (after 150 s on a
+        bench-motion dock the filter held theta + d_w to 0.05 deg, 1.1 / sqrt(600), had
+        pulled theta onto the quantized reading, and that run's ATE was 18 cm). What it
+        does tell is a bound: the wheels' heading lies within the quantization of the
+        reading. So inside heading_repeat_band sigmas of it the row carries nothing (R
+        huge), and beyond that it is fused with its R as a reading at the band's edge:
+        a drift that outgrows the quantization (a gyro bias the zero-rate update's gate
+        locks out) is still pulled back, a constant quantization error is not pulled in."""
+        band = self.config.heading_repeat_band * math.sqrt(float(r[1, 1]))
+        predicted = float(wheel_measurement(self.x, self.slow_dt, 0.5 * self.fast_dt)[1])
+        y = float(wrap(z[1] - predicted))
+        z, r = z.copy(), r.copy()
+        if abs(y) <= band:
+            z[1], r[1, 1] = predicted, UNUSED_R
+        else:
+            z[1] = float(wrap(z[1] - math.copysign(band, y)))
+        return z, r
 
     def _heading_slip(self, ukf: UnscentedKalmanFilter) -> float:
         """The wheel heading's innovation if it lies beyond heading_slip_gate standard
@@ -350,16 +373,22 @@ class DoubleUkf:
             self._zero_rate()
         return fused
 
-    def slow_step(self, v_wheel: float, heading_wheel: float, dt: float | None = None) -> bool:
+    def slow_step(self, v_wheel: float, heading_wheel: float, dt: float | None = None,
+                  ticked: bool = True) -> bool:
         """One slow step: the carried points are the process estimate; correct with the
-        wheel velocities (eqs 3.26-3.27), then draw the next set of points."""
+        wheel velocities (eqs 3.26-3.27), then draw the next set of points. ``ticked``:
+        did either wheel tick in the window (else its heading is the reading before
+        again: ``models.wheel_noise``)?"""
         dt = self.slow_dt if dt is None else dt
+        self._repeats = 0 if ticked else self._repeats + 1
         fused = False
         measured = math.isfinite(v_wheel) and math.isfinite(heading_wheel) and dt > 0
         if measured:
             self.health.slow_steps += 1
             s = self.slow
             z, r = np.array([v_wheel, heading_wheel]), self.slow_r(self.config, dt)
+            if self._repeats and self.config.heading_repeat_band > 0:
+                z, r = self._repeated_heading(z, r)
             s.sigmas_f = self.points
             s.x, s.P = self.x.copy(), self.P.copy()
             s.update(z, R=r, dt=dt, lead_s=0.5 * self.fast_dt)

@@ -150,8 +150,9 @@ class Localizer:
         if self.kind == 'double' and self.fast_count >= self.config.fast_steps_per_slow \
                 and sample.wheels is not None:
             self.fast_count = 0
+            ticked = self._ticked_since_anchor()
             v, _, dt = self._wheel_velocity()
-            self.filter.slow_step(v, self._wheel_heading(), dt)
+            self.filter.slow_step(v, self._wheel_heading(), dt, ticked)
         return True
 
     def _still(self, t: float) -> bool:
@@ -159,6 +160,13 @@ class Localizer:
         (stamped this very sample: a lost message must not look like standing still)."""
         return self.latest_wheels is not None and self.latest_wheels[0] == t and \
             t - self.last_tick_t >= self.config.standstill_s - 1e-9
+
+    def _ticked_since_anchor(self) -> bool:
+        """Did either wheel tick since the last slow step (else the wheels' heading is the
+        same reading again, with the same quantization error)?"""
+        if self.latest_wheels is None or self.slow_anchor is None:
+            return True
+        return self.latest_wheels[1:] != self.slow_anchor[1:]
 
     def _wheel_velocity(self):
         """[v, omega, dt] from the encoders since the last slow step (eq 3.59)."""

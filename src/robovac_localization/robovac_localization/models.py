@@ -109,6 +109,10 @@ class LocalizationConfig:
                                         # reads this close to its bias (0: no zero angular-
                                         # rate update). 5 samples of 0.005 rad/s noise: 0.0022
     standstill_yaw_rate_std: float = 0.001  # rad/s: how still the body is standing still
+    heading_repeat_band: float = 2.0    # a wheels' heading that repeats (no tick since the
+                                        # last slow step) is fused only beyond this many
+                                        # sigmas of its quantization from the estimate
+                                        # (DoubleUkf._repeated_heading; 0: fused as new)
     mahalanobis_gate: float = 0.0       # reject innovations beyond this (0: off)
     use_magnetometer: bool = True       # fuse /imu/mag (F and h above)
     mag_noise_std_ut: float = 1.0       # uT per axis per sample: AK8963 noise 0.6 plus the
@@ -150,6 +154,10 @@ class LocalizationConfig:
                 and self.mag_field_correlation_m >= 0):
             raise LocalizationConfigError('mag_field_correlation_m must be finite and >= 0, '
                                           f'got {self.mag_field_correlation_m!r}')
+        if not (isinstance(self.heading_repeat_band, (int, float))
+                and math.isfinite(self.heading_repeat_band) and self.heading_repeat_band >= 0):
+            raise LocalizationConfigError('heading_repeat_band must be finite and >= 0 (0: '
+                                          f'off), got {self.heading_repeat_band!r}')
         if self.standstill_gyro_gate < 0 or not math.isfinite(self.standstill_gyro_gate):
             raise LocalizationConfigError('standstill_gyro_gate must be >= 0 (0 disables '
                                           f'it), got {self.standstill_gyro_gate}')

@@ -59,6 +59,9 @@ ukf:
     standstill_gyro_gate: 0.008   # rad/s: ... if the gyro's mean over those 0.25 s reads its
                                   # bias to this (0: off)
     standstill_yaw_rate_std: 0.001   # rad/s: the zero angular-rate update's noise
+    heading_repeat_band: 2.0      # no tick since the last slow step: the wheels' heading (the
+                                  # same reading again) fused only beyond this many sigmas of
+                                  # its quantization from the estimate (0: fused as new)
     mahalanobis_gate: 0.0         # 0: off
     heading_slip_gate: 4.0        # wheel heading innovation beyond this many sigma: the
                                   # wheels slipped, re-anchor their heading (0: off)
