@@ -101,6 +101,7 @@ def make_ukf(config: LocalizationConfig, dim_z: int, hx, dt: float, fx=motion,
 
 
 UNUSED_R = 1e6                  # rad^2: a measurement row that carries nothing
+
 # What a rate gyro's reading may move: the rate and the bias it reads with the rate.
 # Every other state is held in its update (a consider update, ``DoubleUkf._schmidt``).
 GYRO_MOVES = (W, BG)
@@ -147,7 +148,7 @@ class DoubleUkf:
         self.x = np.zeros(DIM_X) if x0 is None else np.array(x0, dtype=float)
         self.P = initial_covariance(config) if p0 is None else np.array(p0, float)
         self.health = FilterHealth()
-        self._repeats = 0             # slow steps in a row without a tick (wheel_noise)
+        self._repeats = 0             # slow steps in a row without a tick (_repeated_heading)
         # the gyro's last standstill_s of samples: the window the wheels saw no tick in
         self._gyro_window = deque(maxlen=max(1, round(config.standstill_s * config.fast_rate_hz)))
         self._good = (self.x.copy(), self.P.copy())
@@ -378,7 +379,7 @@ class DoubleUkf:
         """One slow step: the carried points are the process estimate; correct with the
         wheel velocities (eqs 3.26-3.27), then draw the next set of points. ``ticked``:
         did either wheel tick in the window (else its heading is the reading before
-        again: ``models.wheel_noise``)?"""
+        again: ``_repeated_heading``)?"""
         dt = self.slow_dt if dt is None else dt
         self._repeats = 0 if ticked else self._repeats + 1
         fused = False
