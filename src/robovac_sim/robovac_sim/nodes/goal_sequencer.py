@@ -157,8 +157,8 @@ class GoalSequencer(Node):
                 self.next_t = t + self.p['settle_s']
             elif not self.acknowledged and t - self.last_send_t >= self.p['resend_s']:
                 # the subscription count said the planner listens, but its reader had not
-                # matched this writer yet (a loaded machine: in one bench run all four
-                # first goals of two worlds were lost so, and timed out standing)
+                # matched this writer yet (a loaded machine: in two bench runs side by side
+                # living_room's first goal was lost so in both seeds, the robot standing)
                 self.last_send_t = t
                 self.goal_pub.publish(self.goal_msg)
                 self.get_logger().warn(f'goal {self.index + 1}: no planner status names it '
