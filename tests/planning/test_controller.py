@@ -183,7 +183,9 @@ def test_empty_plan_stops_and_goes_idle():
     assert loop.out.cmd[0] > 0.1
     loop.ctrl.set_path([])
     out = loop.tick()
-    assert out.status == 'IDLE' and out.cmd == (0.0, 0.0) and out.duty == (0.0, 0.0)
+    assert out.status == 'IDLE' and out.cmd == (0.0, 0.0)
+    assert out.duty[0] < 0.0 and out.duty[1] < 0.0          # braking, not coasting
+    assert loop.run(0.15).duty == (0.0, 0.0)                 # then no torque held
     with pytest.raises(PlanningConfigError):
         loop.ctrl.set_path([(1.0, math.nan)])
     assert loop.ctrl.status == 'IDLE'
@@ -708,7 +710,11 @@ def test_it_pauses_to_stand_still_every_so_often_and_still_reaches_the_goal():
     assert out.state == REACHED
     assert math.hypot(loop.plant.x - 0.0, loop.plant.y - 0.3) < 0.05
     held = [o for o in loop.log if 'pause:standstill' in o.reasons]
-    assert held and all(o.cmd == (0.0, 0.0) and o.duty == (0.0, 0.0) for o in held)
+    assert held and all(o.cmd == (0.0, 0.0) for o in held)
+    # the motors brake for at most two cycles of a pause, then hold no torque
+    braking = [k for k, o in enumerate(loop.log)
+               if 'pause:standstill' in o.reasons and o.duty != (0.0, 0.0)]
+    assert all('pause:standstill' not in loop.log[k - 2].reasons for k in braking)
     assert loop.ctrl.pauses >= 2
     motion = loop.ctrl.config.motion
     # the wheels really stopped for the pause's length, and no stretch of motion

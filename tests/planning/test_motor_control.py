@@ -139,3 +139,41 @@ def test_wind_up_is_bounded_and_bad_inputs_are_safe():
         MotorControlConfig(deadband_duty=1.0)
     with pytest.raises(PlanningConfigError):
         MotorControlConfig(max_duty=1.5)
+
+
+class StopAfter:
+    """The command (v, 0) for ``n`` cycles, then a stop."""
+
+    def __init__(self, controller, n):
+        self.controller, self.n, self.k = controller, n, 0
+        self.config = controller.config
+
+    def update(self, v, w, left, right, dt):
+        self.k += 1
+        return self.controller.update(v if self.k <= self.n else 0.0, w, left, right, dt)
+
+
+@pytest.mark.parametrize('speed', [0.3, 0.2])
+def test_a_stop_brakes_the_wheels_instead_of_letting_them_coast(speed):
+    """At a drop every centimetre rolled tips the body over the edge: from full speed the
+    wheels coast 3 cm through the motor's lag, braked on the nominal model under 1 cm, and
+    the controller then holds no torque (and does not reverse the robot)."""
+    rolled = {}
+    for brake in (False, True):
+        log = drive(StopAfter(MotorController(MotorControlConfig(brake=brake)), 40),
+                    speed, 0.0, seconds=4.0)
+        distance = (log[:, 5] + log[:, 6]) / 2
+        rolled[brake] = distance[-1] - distance[39]
+        assert log[40:, 1].min() > -0.01                  # never driven backwards
+        assert np.all(log[44:, 3:5] == 0.0)              # no torque held after 4 cycles
+    assert rolled[False] == pytest.approx(speed * 0.1, rel=0.1)     # v tau: the coast
+    assert rolled[True] < 0.35 * rolled[False]
+
+
+def test_a_stopped_or_blocked_wheel_is_not_braked():
+    mc = MotorController()
+    for _ in range(20):
+        mc.update(0.2, 0.0, 0.0, 0.0, DT)          # commanded, but the encoders count nothing
+    assert mc.update(0.0, 0.0, 0.0, 0.0, DT) == (0.0, 0.0)
+    with pytest.raises(PlanningConfigError, match='brake'):
+        MotorControlConfig(brake='yes')

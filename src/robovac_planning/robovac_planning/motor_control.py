@@ -30,6 +30,18 @@ Two additions, both needed on this hardware:
 K_omega defaults to l / 2, the arm that turns a yaw-rate error into the wheel-speed
 difference that produces it; with K_i = 0 the controller is the seed's eq 3.62 plus
 feed-forward.
+
+A stop brakes (``brake``). Duty 0 lets the wheels coast down through the motor's lag,
+about 3 cm from full speed on top of the sensor's and the loop's latency; a stop is
+what the safety layer orders at a drop, where the front caster sits beside the cliff
+sensors, and each centimetre it rolls on tips the body further into the stairwell (30
+degrees of pitch from full speed in the simulator, which corrupts the IMU's heading).
+So a stop command drives each wheel that is still turning toward the speed that cancels
+its momentum within one period, by the nominal motor model run on the duties sent
+(the encoders' 0.22 m/s steps cannot say how fast a wheel is going): full reverse for
+a period from full speed, a little for the next, then 0. A wheel whose encoder counted
+nothing over the last two periods is taken as stopped (a blocked wheel is not driven
+backwards).
 """
 from __future__ import annotations
 
@@ -58,6 +70,8 @@ class MotorControlConfig:
                                         # it, so a start from rest winds nothing up
     max_duty: float = 1.0
     stop_speed_m_s: float = 1e-3        # |v'| and |omega' l / 2| below this: a stop
+    brake: bool = True                  # a stop reverses a turning wheel's momentum out
+    #                                     (False: duty 0, the wheels coast down)
 
     def __post_init__(self):
         for name in ('wheel_base_m', 'speed_per_duty_m_s', 'k_omega', 'max_duty',
@@ -76,6 +90,8 @@ class MotorControlConfig:
             raise PlanningConfigError(f'deadband_duty must be in [0, 1), got {self.deadband_duty}')
         if self.max_duty > 1.0:
             raise PlanningConfigError(f'max_duty must be <= 1, got {self.max_duty}')
+        if not isinstance(self.brake, bool):
+            raise PlanningConfigError(f'brake must be true or false, got {self.brake!r}')
 
 
 def _number(name: str, value) -> float:
@@ -94,9 +110,14 @@ class MotorController:
             raise PlanningConfigError(
                 f'config must be a MotorControlConfig, got {type(config).__name__}')
         self.config = config
+        self._nominal = [0.0, 0.0]       # wheel rim speeds the duties sent should give, m/s
+        self._moved = [(0.0, 0.0), (0.0, 0.0)]   # the last two measured speeds per wheel
+        self._sent = (0.0, 0.0)          # the duties of the last update
         self.reset()
 
     def reset(self) -> None:
+        """Forget the integrals and the reference (a stop, a collision); the nominal
+        wheel speeds stay: they describe what the wheels really got."""
         self._int_v = 0.0                # integral of e_v dt, m
         self._int_w = 0.0                # integral of e_omega dt, rad
         self._speed_l = None             # filtered measured speeds, m/s
@@ -117,6 +138,15 @@ class MotorController:
         mag = c.deadband_duty + (1.0 - c.deadband_duty) * abs(wheel_speed) / c.speed_per_duty_m_s
         return math.copysign(mag, wheel_speed)
 
+    def nominal_speed(self, duty: float) -> float:
+        """The nominal model's steady rim speed for a duty: feed_forward's inverse, 0
+        inside the deadband."""
+        c = self.config
+        if abs(duty) <= c.deadband_duty:
+            return 0.0
+        return math.copysign(c.speed_per_duty_m_s * (abs(duty) - c.deadband_duty)
+                             / (1.0 - c.deadband_duty), duty)
+
     def update(self, v_cmd: float, omega_cmd: float, left_speed_m_s: float,
                right_speed_m_s: float, dt: float) -> tuple[float, float]:
         """One step. Speeds are wheel rim speeds (joint velocity x wheel radius).
@@ -130,13 +160,17 @@ class MotorController:
             raise PlanningConfigError(f'dt must be finite and > 0, got {dt}')
         v_cmd = _number('v_cmd', v_cmd)
         omega_cmd = _number('omega_cmd', omega_cmd)
+        vl = _number('left_speed_m_s', left_speed_m_s)
+        vr = _number('right_speed_m_s', right_speed_m_s)
+        self._follow_duties(dt, (vl, vr))
         half = c.wheel_base_m / 2.0
         if not (math.isfinite(v_cmd) and math.isfinite(omega_cmd)) or \
                 (abs(v_cmd) < c.stop_speed_m_s and abs(omega_cmd) * half < c.stop_speed_m_s):
             self.reset()
+            if c.brake:
+                self._last = self._brake(dt)
+            self._sent = self._last
             return self._last
-        vl = _number('left_speed_m_s', left_speed_m_s)
-        vr = _number('right_speed_m_s', right_speed_m_s)
         measured = math.isfinite(vl) and math.isfinite(vr)
         if c.motor_time_constant_s > 0:
             a = 1.0 - math.exp(-dt / c.motor_time_constant_s)
@@ -182,7 +216,36 @@ class MotorController:
         duty_r = max(-c.max_duty, min(c.max_duty, ff_r + p_r + i_r))
         duty_l = max(-c.max_duty, min(c.max_duty, ff_l + p_l + i_l))
         self._last = (duty_l, duty_r)
+        self._sent = self._last
         return self._last
+
+    def _follow_duties(self, dt: float, measured) -> None:
+        """Run the nominal motor model over the last period on the duties sent, and keep
+        the last two measured speeds."""
+        tau = self.config.motor_time_constant_s
+        keep = math.exp(-dt / tau) if tau > 0 else 0.0
+        for i in (0, 1):
+            target = self.nominal_speed(self._sent[i])
+            self._nominal[i] = target + (self._nominal[i] - target) * keep
+            m = measured[i] if math.isfinite(measured[i]) else math.nan
+            self._moved[i] = (self._moved[i][1], m)
+
+    def _brake(self, dt: float) -> tuple[float, float]:
+        """Duties that bring the nominal wheel speeds to 0 by the end of a period of dt:
+        the target speed T with 0 = T + (s - T) e^(-dt/tau), clipped to the duty range."""
+        c = self.config
+        tau = c.motor_time_constant_s
+        keep = math.exp(-dt / tau) if tau > 0 else 0.0
+        duties = []
+        for i in (0, 1):
+            s = self._nominal[i]
+            turning = any(math.isnan(m) or m * s > 0.0 for m in self._moved[i])
+            target = -s * keep / (1.0 - keep) if keep < 1.0 else 0.0
+            if not turning or abs(s) < c.stop_speed_m_s:
+                duties.append(0.0)
+                continue
+            duties.append(max(-c.max_duty, min(c.max_duty, self.feed_forward(target))))
+        return duties[0], duties[1]
 
     def _integral_duty(self) -> tuple[float, float]:
         c = self.config

@@ -262,6 +262,7 @@ pid_controller:
       motor_time_constant_s: 0.1
       max_duty: 1.0
       stop_speed_m_s: 0.001
+      brake: true                 # a stop reverses a turning wheel's momentum out (false: coast)
     collision:                    # collision_detector.CollisionDetectorConfig (seed)
       speed_threshold_m_s: 0.05   # R_v
       turn_threshold_rad_s: 0.4   # R_omega
