@@ -187,12 +187,12 @@ def gt_poses(events: list[tuple], gt_odom: np.ndarray) -> list:
 
 
 def replay(events: list[tuple], sonar: SonarModelConfig, poses=None,
-           observe=None) -> OccupancyMapper:
+           observe=None, grid: GridConfig | None = None) -> OccupancyMapper:
     """Feed the events through a mapper as the occupancy_grid node does: each reading at
     the UKF's pose interpolated at its stamp (``PoseSync``), or, with ``poses`` (one per
     event), at its own. ``observe(kind, t, name, value, pose, mapper)``, if given, is
-    called after each reading is fused."""
-    mapper = OccupancyMapper(MapperConfig(sonar=sonar))
+    called after each reading is fused. ``grid``: the grid's settings (the defaults)."""
+    mapper = OccupancyMapper(MapperConfig(sonar=sonar, grid=grid or GridConfig()))
     sync = PoseSync()
     vacuum, seen_pose = False, False
 

@@ -14,20 +14,32 @@ through the unknown beyond a wall not yet mapped from near), ``wall`` (anywhere 
 through a stretch the map has cleared, or a probe of the wall), ``none`` (no plan).
 Prints one line per moment (a * marks a probe plan) and the counts per setting.
 
+``--remap LABEL NAME=VALUE,...`` plans on maps rebuilt instead: the run's readings
+replayed through the mapper at the UKF's poses (``mapping.replay``) with the grid's
+(``grid.NAME``) or the sonar model's (``sonar.NAME``) settings changed (none: the
+defaults, a replay of the live map), the planner's defaults. So a mapping change is
+judged by the plans it leads to; compare remapped settings with each other.
+
 Offline and deterministic, like plan_at.py, and with its limit: the fresh planner has
 none of the run's collision or probe marks. Reads ground truth for the frame and for
 which side of the wall the robot is on: a tool for the bench, not for the stack.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import sys
 from pathlib import Path
 
 import numpy as np
 from lockstep_runs import bag_messages, from_odom, read_ground_truth
+from mapping import read_events, replay
 from plan_at import config_with, planner_at
+from robovac_mapping.inverse_sonar_model import SonarModelConfig
+from robovac_mapping.log_odds_grid import GridConfig
 from robovac_planning.astar import Unreachable
+from robovac_planning.config_space import GridGeometry
 
 WALL_X = 3.0                    # motion_passages: the inner wall, x 2.95 .. 3.05
 PASSAGE_Y = (1.20, 1.63)        # ... and its only opening
@@ -82,31 +94,80 @@ def plan_kind(config, grid, odom, goal_world, origin, t) -> str:
     return crossing_kind(points) + ('*' if res.probe else '')
 
 
-def parse(argv) -> tuple[list[Path], dict]:
-    settings = {'default': config_with([])}
+def mapping_configs(values: list[str]) -> tuple[GridConfig, SonarModelConfig]:
+    """``grid.NAME=VALUE`` and ``sonar.NAME=VALUE`` as the two configs."""
+    changes = {'grid': {}, 'sonar': {}}
+    for item in values:
+        name, _, text = item.partition('=')
+        part, _, field = name.partition('.')
+        if part not in changes:
+            raise SystemExit(f'{name!r}: --remap takes grid.NAME or sonar.NAME')
+        changes[part][field] = text
+    out = []
+    for part, cls in (('grid', GridConfig), ('sonar', SonarModelConfig)):
+        kinds = {f.name: f.type for f in dataclasses.fields(cls)}
+        for field, text in changes[part].items():
+            if field not in kinds:
+                raise SystemExit(f'{field!r} is not a field of {cls.__name__}')
+            value = getattr(cls(), field)
+            changes[part][field] = (text.lower() == 'true' if isinstance(value, bool)
+                                    else type(value)(float(text)))
+        out.append(cls(**changes[part]))
+    return out[0], out[1]
+
+
+def remapped(folder: Path, configs, times) -> dict:
+    """The replayed mapper's export at each of ``times``: t -> (occupancy, geometry)."""
+    grid_config, sonar_config = configs
+    want, state, out = sorted(times), {'i': 0}, {}
+
+    def observe(kind, t, name, value, pose, mapper):
+        while (t is not None and math.isfinite(t) and state['i'] < len(want)
+               and t >= want[state['i']]):
+            g = mapper.grid
+            out[want[state['i']]] = (mapper.occupancy().astype(np.int16),
+                                     GridGeometry(g.resolution, *g.origin))
+            state['i'] += 1
+
+    replay(read_events(folder / 'bag'), sonar_config, observe=observe, grid=grid_config)
+    return out
+
+
+def parse(argv) -> tuple[list[Path], dict, dict]:
+    settings, remaps = {'default': config_with([])}, {}
     folders, i = [], 0
     while i < len(argv):
-        if argv[i] == '--set' and i + 2 < len(argv):
-            label, values = argv[i + 1], argv[i + 2]
-            settings[label] = config_with([v for v in values.split(',') if v])
+        if argv[i] in ('--set', '--remap') and i + 2 < len(argv):
+            label, values = argv[i + 1], [v for v in argv[i + 2].split(',') if v]
+            if argv[i] == '--set':
+                settings[label] = config_with(values)
+            else:
+                remaps[label] = mapping_configs(values)
             i += 3
         else:
             folders.append(Path(argv[i]))
             i += 1
-    return folders, settings
+    return folders, settings, remaps
 
 
 def main(argv) -> int:
-    folders, settings = parse(argv)
+    folders, settings, remaps = parse(argv)
     if not folders:
         print(__doc__, file=sys.stderr)
         return 2
-    counts = {label: {'passage': 0, 'wall': 0, 'outside': 0, 'none': 0} for label in settings}
+    counts = {label: {'passage': 0, 'wall': 0, 'outside': 0, 'none': 0}
+              for label in [*settings, *remaps]}
     for folder in folders:
         origin = tuple(read_ground_truth(folder)[0, 1:4])
-        for index, t, goal, grid, odom in moments(folder):
+        found = list(moments(folder))
+        maps = {label: remapped(folder, configs, [m[1] for m in found])
+                for label, configs in remaps.items()}
+        for index, t, goal, grid, odom in found:
             kinds = {label: plan_kind(cfg, grid, odom, goal, origin, t)
                      for label, cfg in settings.items()}
+            kinds.update({label: plan_kind(settings['default'], maps[label][t], odom, goal,
+                                           origin, t) if t in maps[label] else 'none'
+                          for label in remaps})
             for label, kind in kinds.items():
                 counts[label][kind.rstrip('*')] += 1
             print(f'{folder} goal {index} t={t:6.1f} '

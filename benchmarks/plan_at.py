@@ -69,9 +69,10 @@ def inputs_at(bag: Path, t: float):
 
 
 def planner_at(config: PlannerConfig, grid, odom, goal_world, origin, t: float) -> GoalPlanner:
-    """A fresh GoalPlanner holding the /map ``grid``, the /odometry/filtered ``odom``'s
-    pose and the goal (world frame, moved into odom by ``origin``) at sim time t."""
-    occupancy, geometry = grid_of(grid)
+    """A fresh GoalPlanner holding the /map ``grid`` (a message, or an (occupancy,
+    GridGeometry) pair), the /odometry/filtered ``odom``'s pose and the goal (world
+    frame, moved into odom by ``origin``) at sim time t."""
+    occupancy, geometry = grid if isinstance(grid, tuple) else grid_of(grid)
     pose = odom.pose.pose
     planner = GoalPlanner(config)
     planner.update_map(occupancy, geometry, t)
