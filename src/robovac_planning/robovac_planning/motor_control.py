@@ -34,8 +34,9 @@ feed-forward.
 A stop brakes (``brake``). Duty 0 lets the wheels coast down through the motor's lag,
 about 3 cm from full speed on top of the sensor's and the loop's latency; a stop is
 what the safety layer orders at a drop, where the front caster sits beside the cliff
-sensors, and each centimetre it rolls on tips the body further into the stairwell (30
-degrees of pitch from full speed in the simulator, which corrupts the IMU's heading).
+sensors, and each centimetre it rolls on tips the body further into the stairwell
+(``benchmarks/drop_stop.py``: from 0.3 m/s, coasting, up to 82 degrees of pitch and a
+fall; braked, 28; the tilt corrupts the IMU's heading).
 So a stop command drives each wheel that is still turning toward the speed that cancels
 its momentum within one period, by the nominal motor model run on the duties sent
 (the encoders' 0.22 m/s steps cannot say how fast a wheel is going): full reverse for
