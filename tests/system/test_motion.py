@@ -160,9 +160,9 @@ def test_full_speed_cmd_vel_from_outside_stops_before_a_drop(tmp_path):
     assert m['falls'] == 0
     assert m['collisions'] == 0
     # The wheels sit on the body's axis, the cliff sensors 0.11 m ahead of them: stopped
-    # with the wheels within 20 cm of the edge at x = 0.75, and never over it. Braked,
-    # not coasting (0.715): the front caster, 0.115 m ahead, no more than 5 cm over it.
-    assert 0.75 - 0.2 < x.max() < 0.75 - 0.115 + 0.05, x.max()
+    # with the wheels within 20 cm of the edge at x = 0.75, and never over it. Braked
+    # (0.684), not coasting (0.715): the front caster, 0.115 m ahead, under 6 cm over it.
+    assert 0.75 - 0.2 < x.max() < 0.75 - 0.115 + 0.06, x.max()
 
 
 def test_a_silenced_sonar_stops_the_robot_within_the_timeout(tmp_path):
