@@ -26,7 +26,6 @@ which side of the wall the robot is on: a tool for the bench, not for the stack.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import sys
@@ -35,7 +34,7 @@ from pathlib import Path
 import numpy as np
 from lockstep_runs import bag_messages, from_odom, read_ground_truth
 from mapping import read_events, replay
-from plan_at import config_with, planner_at
+from plan_at import config_with, field_value, planner_at
 from robovac_mapping.inverse_sonar_model import SonarModelConfig
 from robovac_mapping.log_odds_grid import GridConfig
 from robovac_planning.astar import Unreachable
@@ -103,17 +102,10 @@ def mapping_configs(values: list[str]) -> tuple[GridConfig, SonarModelConfig]:
         if part not in changes:
             raise SystemExit(f'{name!r}: --remap takes grid.NAME or sonar.NAME')
         changes[part][field] = text
-    out = []
-    for part, cls in (('grid', GridConfig), ('sonar', SonarModelConfig)):
-        kinds = {f.name: f.type for f in dataclasses.fields(cls)}
-        for field, text in changes[part].items():
-            if field not in kinds:
-                raise SystemExit(f'{field!r} is not a field of {cls.__name__}')
-            value = getattr(cls(), field)
-            changes[part][field] = (text.lower() == 'true' if isinstance(value, bool)
-                                    else type(value)(float(text)))
-        out.append(cls(**changes[part]))
-    return out[0], out[1]
+    grid, sonar = GridConfig(), SonarModelConfig()
+    return (GridConfig(**{k: field_value(grid, k, v) for k, v in changes['grid'].items()}),
+            SonarModelConfig(**{k: field_value(sonar, k, v)
+                                for k, v in changes['sonar'].items()}))
 
 
 def remapped(folder: Path, configs, times) -> dict:

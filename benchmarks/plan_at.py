@@ -30,11 +30,17 @@ from robovac_sim.evaluation import to_frame
 from robovac_sim.nodes.conversions import stamp_s, yaw_of
 
 
-def _value(config, name: str, text: str):
+def field_value(config, name: str, text: str):
+    """``text`` as the type of ``config``'s field ``name`` (SystemExit naming what is
+    wrong otherwise)."""
     fields = {f.name for f in dataclasses.fields(config)}
     if name not in fields:
         raise SystemExit(f'{name!r} is not a field of {type(config).__name__}')
     kind = type(getattr(config, name))
+    if kind is bool:
+        if text.lower() not in ('true', 'false'):
+            raise SystemExit(f'{name} takes true or false, got {text!r}')
+        return text.lower() == 'true'
     try:
         return kind(float(text)) if kind is int else kind(text)
     except ValueError:
@@ -49,9 +55,9 @@ def config_with(settings: list[str]) -> PlannerConfig:
         if not sep:
             raise SystemExit(f'expected NAME=VALUE, got {text!r}')
         if name.startswith('cspace.'):
-            cspace[name[7:]] = _value(CSpaceConfig(), name[7:], value)
+            cspace[name[7:]] = field_value(CSpaceConfig(), name[7:], value)
         else:
-            planner[name] = _value(PlannerConfig(), name, value)
+            planner[name] = field_value(PlannerConfig(), name, value)
     return PlannerConfig(cspace=CSpaceConfig(**cspace), **planner)
 
 

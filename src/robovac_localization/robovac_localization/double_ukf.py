@@ -148,7 +148,6 @@ class DoubleUkf:
         self.x = np.zeros(DIM_X) if x0 is None else np.array(x0, dtype=float)
         self.P = initial_covariance(config) if p0 is None else np.array(p0, float)
         self.health = FilterHealth()
-        self._repeats = 0             # slow steps in a row without a tick (_repeated_heading)
         # the gyro's last standstill_s of samples: the window the wheels saw no tick in
         self._gyro_window = deque(maxlen=max(1, round(config.standstill_s * config.fast_rate_hz)))
         self._good = (self.x.copy(), self.P.copy())
@@ -381,14 +380,13 @@ class DoubleUkf:
         did either wheel tick in the window (else its heading is the reading before
         again: ``_repeated_heading``)?"""
         dt = self.slow_dt if dt is None else dt
-        self._repeats = 0 if ticked else self._repeats + 1
         fused = False
         measured = math.isfinite(v_wheel) and math.isfinite(heading_wheel) and dt > 0
         if measured:
             self.health.slow_steps += 1
             s = self.slow
             z, r = np.array([v_wheel, heading_wheel]), self.slow_r(self.config, dt)
-            if self._repeats and self.config.heading_repeat_band > 0:
+            if not ticked and self.config.heading_repeat_band > 0:
                 z, r = self._repeated_heading(z, r)
             s.sigmas_f = self.points
             s.x, s.P = self.x.copy(), self.P.copy()

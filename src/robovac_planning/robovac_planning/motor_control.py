@@ -163,22 +163,21 @@ class MotorController:
         omega_cmd = _number('omega_cmd', omega_cmd)
         vl = _number('left_speed_m_s', left_speed_m_s)
         vr = _number('right_speed_m_s', right_speed_m_s)
-        self._follow_duties(dt, (vl, vr))
+        tau = c.motor_time_constant_s
+        keep = math.exp(-dt / tau) if tau > 0 else 0.0    # the lag's decay over dt
+        self._follow_duties(keep, (vl, vr))
         half = c.wheel_base_m / 2.0
         if not (math.isfinite(v_cmd) and math.isfinite(omega_cmd)) or \
                 (abs(v_cmd) < c.stop_speed_m_s and abs(omega_cmd) * half < c.stop_speed_m_s):
             self.reset()
             if c.brake:
-                self._last = self._brake(dt)
+                self._last = self._brake(keep)
             self._sent = self._last
             return self._last
         measured = math.isfinite(vl) and math.isfinite(vr)
-        if c.motor_time_constant_s > 0:
-            a = 1.0 - math.exp(-dt / c.motor_time_constant_s)
-            self._ref_v += (v_cmd - self._ref_v) * a
-            self._ref_w += (omega_cmd - self._ref_w) * a
-        else:
-            self._ref_v, self._ref_w = v_cmd, omega_cmd
+        # the command through the nominal lag (tau = 0: keep = 0, the command itself)
+        self._ref_v += (v_cmd - self._ref_v) * (1.0 - keep)
+        self._ref_w += (omega_cmd - self._ref_w) * (1.0 - keep)
         # feed-forward of the desired wheel speeds
         want_r = v_cmd + omega_cmd * half
         want_l = v_cmd - omega_cmd * half
@@ -220,23 +219,20 @@ class MotorController:
         self._sent = self._last
         return self._last
 
-    def _follow_duties(self, dt: float, measured) -> None:
-        """Run the nominal motor model over the last period on the duties sent, and keep
-        the last two measured speeds."""
-        tau = self.config.motor_time_constant_s
-        keep = math.exp(-dt / tau) if tau > 0 else 0.0
+    def _follow_duties(self, keep: float, measured) -> None:
+        """Run the nominal motor model over the last period on the duties sent (``keep``:
+        e^(-dt/tau)), and keep the last two measured speeds."""
         for i in (0, 1):
             target = self.nominal_speed(self._sent[i])
             self._nominal[i] = target + (self._nominal[i] - target) * keep
             m = measured[i] if math.isfinite(measured[i]) else math.nan
             self._moved[i] = (self._moved[i][1], m)
 
-    def _brake(self, dt: float) -> tuple[float, float]:
+    def _brake(self, keep: float) -> tuple[float, float]:
         """Duties that bring the nominal wheel speeds to 0 by the end of a period of dt:
-        the target speed T with 0 = T + (s - T) e^(-dt/tau), clipped to the duty range."""
+        the target speed T with 0 = T + (s - T) keep, keep = e^(-dt/tau), clipped to the
+        duty range."""
         c = self.config
-        tau = c.motor_time_constant_s
-        keep = math.exp(-dt / tau) if tau > 0 else 0.0
         duties = []
         for i in (0, 1):
             s = self._nominal[i]
