@@ -794,7 +794,7 @@ def jamb_rim(x, y):
     return min(math.hypot(dx, south), math.hypot(dx, north)) - RADIUS
 
 
-def cross_the_gap(crossing: CrossingConfig, drift=0.05):
+def cross_the_gap(crossing: CrossingConfig, drift=0.05, predict=PredictConfig()):
     """The robot crosses the gap on the planner's straightened path while its estimate
     is ``drift`` to the left (+y) of the truth; its side sonars see the jambs from the
     true pose (jamb_sonar: ray cast, nearest echo inside the cone), the centre sonar
@@ -809,7 +809,7 @@ def cross_the_gap(crossing: CrossingConfig, drift=0.05):
     # (test_safety has the memory); this is about steering through the middle
     ctrl = MotionController(MotionControllerConfig(
         crossing=crossing, motion=MotionConfig(standstill_every_s=0.0),
-        safety=SafetyConfig(echo_memory_s=0.0)))
+        safety=SafetyConfig(echo_memory_s=0.0), predict=predict))
     ctrl.set_map(cs)
     loop = Loop(ctrl=ctrl, plant=Plant(pose=(0.9, 0.9 - drift, 0.6)))
     sonars = ctrl.config.safety.sonars
@@ -861,8 +861,10 @@ def test_a_drifted_estimate_crosses_a_narrow_gap_in_its_middle_by_the_jambs():
     # and slow from there: the side sonars see each corner several times
     x = track[:, 1]
     assert np.diff(x)[(x[1:] > 1.7) & (x[1:] < 1.85)].max() <= 0.125 * DT
-    # without the crossing behaviour the same drift takes the rim onto the jamb
-    plain, ctrl = cross_the_gap(CrossingConfig(enabled=False))
+    # without the crossing behaviour the same drift takes the rim onto the jamb (at full
+    # speed: the caution speed alone lets the side sonars stop it 2 cm short, held)
+    plain, ctrl = cross_the_gap(CrossingConfig(enabled=False),
+                                predict=PredictConfig(caution_margin_m=0.0))
     assert ctrl.approaches == 0
     assert min(jamb_rim(x, y) for _, x, y, _ in plain) < 0.0
 
@@ -917,13 +919,14 @@ def test_a_rocking_body_does_not_teach_the_running_level():
     assert impacts(stopped, rate, 0.28) == 1
 
 
-def blocks_map(*blocks, size=(3.0, 4.0), res=0.01):
-    """A map with the rectangles (x0, x1, y0, y1) occupied, origin (0, -2); 1 cm cells,
-    so that the clearances below are the blocks' to within millimetres."""
+def blocks_map(*blocks, size=(3.0, 4.0), res=0.01, value=OCCUPIED):
+    """A map with the rectangles (x0, x1, y0, y1) at ``value`` (occupied), origin
+    (0, -2); 1 cm cells, so that the clearances below are the blocks' to within
+    millimetres."""
     occ = np.zeros((round(size[1] / res), round(size[0] / res)), np.int8)
     for x0, x1, y0, y1 in blocks:
         occ[round((y0 + 2.0) / res):round((y1 + 2.0) / res), round(x0 / res):round(x1 / res)] \
-            = OCCUPIED
+            = value
     return inflate(occ, GridGeometry(res, 0.0, -size[1] / 2))
 
 
@@ -961,6 +964,61 @@ def test_it_keeps_a_comfort_margin_off_what_the_map_finds_beside_its_plan(comfor
     else:
         assert loop.ctrl.mode == REACHED and 0.02 < closest < 0.04, closest
     assert loop.ctrl.collisions == 0
+
+
+def speeds_by_rim_gap(loop, block, seconds):
+    """Run until the goal is reached; (true rim gap to the block, forward speed) each
+    cycle."""
+    x0, x1, y0, y1 = block
+    trace = []
+    for _ in range(round(seconds / DT)):
+        loop.tick()
+        x, y = loop.plant.x, loop.plant.y
+        gap = math.hypot(max(x0 - x, 0.0, x - x1), max(y0 - y, 0.0, y - y1)) - RADIUS
+        trace.append((gap, loop.plant.v))
+        if loop.ctrl.mode == REACHED:
+            break
+    return trace
+
+
+@pytest.mark.parametrize('caution', [True, False])
+def test_it_passes_what_the_map_is_unsure_of_at_the_caution_speed(caution):
+    """A table leg the map holds at 45 % (echoed, not confirmed: not inflated, so the
+    plan may pass it by 3.5 cm): with the caution speed the robot closes in on it at
+    no more than 0.12 m/s, so that a sonar that sees the leg only at the last moment
+    still has room to stop it; without, it passes at full speed. Away from it, and
+    leaving it behind, full speed either way."""
+    leg = (1.2, 1.25, 0.2, 0.25)
+    predict = PredictConfig() if caution else PredictConfig(caution_margin_m=0.0)
+    loop = Loop(MotionController(MotionControllerConfig(predict=predict, motion=NO_LOOK.motion)))
+    loop.ctrl.set_map(blocks_map(leg, value=45))
+    loop.ctrl.set_path([(0.0, 0.0), (2.5, 0.0)])
+    trace = speeds_by_rim_gap(loop, leg, 40.0)
+    assert loop.ctrl.mode == REACHED and loop.ctrl.collisions == 0
+    closest = min(gap for gap, _ in trace)
+    assert 0.03 < closest < 0.04, closest
+    approach = trace[:[gap for gap, _ in trace].index(closest) + 1]
+    near = max(v for gap, v in approach if closest + 0.003 < gap < 0.05)
+    far = max(v for gap, v in trace if gap > 0.4)
+    assert far > 0.25, far
+    if caution:
+        assert near < PredictConfig().caution_speed_m_s + 0.01, near
+        assert any('caution' in out.reasons for out in loop.log)
+    else:
+        assert near > 0.25, near
+
+
+def test_along_a_wall_the_map_is_unsure_of_it_keeps_its_speed():
+    """Running parallel to an unsure wall 4 cm from the rim brings the rim no nearer
+    to it: no caution, full speed."""
+    wall = (0.0, 3.0, 0.205, 0.3)
+    loop = Loop(MotionController(MotionControllerConfig(motion=NO_LOOK.motion)))
+    loop.ctrl.set_map(blocks_map(wall, value=45))
+    loop.ctrl.set_path([(0.0, 0.0), (2.5, 0.0)])
+    trace = speeds_by_rim_gap(loop, wall, 40.0)
+    assert loop.ctrl.mode == REACHED
+    assert max(v for _, v in trace) > 0.25
+    assert not any('caution' in out.reasons for out in loop.log)
 
 
 def test_through_a_passage_the_plan_threads_it_keeps_the_plan_s_own_margin():

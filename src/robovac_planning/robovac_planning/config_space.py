@@ -151,7 +151,10 @@ class ConfigurationSpace:
     robot's centre may not go. clearance_m: distance from each cell centre to the
     nearest occupied cell centre (inf on a map without obstacles), for the predictive
     collision check. best_clearance_m: the largest clearance among the cell's quarter
-    points, which decides passability (>= R) and the soft cost.
+    points, which decides passability (>= R) and the soft cost. unsure_clearance_m:
+    the same as clearance_m to the nearest cell the map holds neither free nor unknown
+    (above free_threshold: occupied, or echoed but not yet confirmed), for the
+    controller's caution speed; None where not computed.
     """
 
     cost: np.ndarray
@@ -159,6 +162,7 @@ class ConfigurationSpace:
     best_clearance_m: np.ndarray
     geometry: GridGeometry
     config: CSpaceConfig
+    unsure_clearance_m: np.ndarray | None = None
 
     @property
     def passable(self) -> np.ndarray:
@@ -220,7 +224,10 @@ def inflate(occupancy, geometry: GridGeometry = GridGeometry(),
     # the small tolerance keeps a distance of exactly R (whole cells) out of the sqrt's
     # rounding noise
     cost[best < radius - 1e-9] = IMPASSABLE
-    return ConfigurationSpace(cost, clearance, best, geometry, config)
+    unsure = occ > config.free_threshold
+    unsure_clearance = ndimage.distance_transform_edt(~unsure, sampling=res) \
+        if unsure.any() else np.full(occ.shape, np.inf)
+    return ConfigurationSpace(cost, clearance, best, geometry, config, unsure_clearance)
 
 
 def crossing_clearance(best_clearance) -> float:

@@ -68,7 +68,8 @@ from .crossing import CrossingConfig, JambFix, axis_frame, first_throat, line_up
 from .motor_control import MotorControlConfig, MotorController
 from .path_smoothing import densify
 from .pid import PositionControlConfig, PositionController
-from .safety import SafetyConfig, SafetyLayer, clearance_at, predict_footprint_collision
+from .safety import (SafetyConfig, SafetyLayer, clearance_at, predict_footprint_collision,
+                     time_to_collision)
 
 GRAVITY_M_S2 = 9.80665
 
@@ -121,6 +122,8 @@ class PredictConfig:
     steer_step_rad: float = 0.05
     steer_speed_m_s: float = 0.08      # ... creep along it at this speed
     steer_turn_rate_rad_s: float = 0.6  # ... after turning to it at this rate
+    caution_speed_m_s: float = 0.12    # at most this fast towards cells the map holds above
+    caution_margin_m: float = 0.08     # free within this of the rim (0: off), _caution
 
     def __post_init__(self):
         _check('predict.enabled', self.enabled, bool)
@@ -138,6 +141,8 @@ class PredictConfig:
         _check('predict.steer_max_rad', self.steer_max_rad, strict=False)
         for name in ('steer_step_rad', 'steer_speed_m_s', 'steer_turn_rate_rad_s'):
             _check(f'predict.{name}', getattr(self, name))
+        _check('predict.caution_speed_m_s', self.caution_speed_m_s)
+        _check('predict.caution_margin_m', self.caution_margin_m, strict=False)
         if self.comfort_margin_m < self.margin_m:
             raise PlanningConfigError('predict.comfort_margin_m must be at least '
                                       'predict.margin_m')
@@ -711,6 +716,9 @@ class MotionController:
                 if steer is not None:
                     v, w = steer
                     reasons.append('predict:steer')
+            if self._caution(pose, v, w):
+                v = p.caution_speed_m_s
+                reasons.append('caution')
         # the sensors have the last word
         decision = self.safety.filter(v, w, now)
         if source == 'pid' and pose_ok and 'obstacle:memory' in decision.reasons:
@@ -846,6 +854,25 @@ class MotionController:
         p = self.config.predict
         return predict_footprint_collision(pose, v, w, self.cspace, p.horizon_s, p.rate_hz,
                                            margin, p.min_time_s)
+
+    def _caution(self, pose, v: float, w: float) -> bool:
+        """Slow to caution_speed_m_s? Yes when faster and, within the predictive check's
+        horizon, the rim would close to within caution_margin_m of a cell the map holds
+        above the free threshold: an obstacle, or an echo not yet confirmed.
+
+        Why: the cones leave 10 degree blind wedges between them, and a table leg (5 cm
+        across) in one is seen by no sonar until it is a few cm off. The map knew of
+        it, but only as cells of 30-60 percent, which the configuration space costs as
+        unknown and does not inflate. In bench-motion living_room seed 0 (a097764)
+        the plan passed the leg by 4.7 cm at 0.28 m/s; the right sonar's first echo
+        came with 3 cm left, its next reading was an outlier from 1.6 m, and the rim
+        touched. At 0.12 m/s the robot covers 1.2 cm in the ~0.1 s the safety layer
+        needs to react, and brakes within 0.5 cm."""
+        p = self.config.predict
+        if p.caution_margin_m <= 0.0 or v <= p.caution_speed_m_s:
+            return False
+        return math.isfinite(time_to_collision(pose, v, w, self.cspace, p.horizon_s, p.rate_hz,
+                                               p.caution_margin_m, unsure=True))
 
     def _steer_clear(self, pose, request, v: float, margin: float):
         """(v, omega) that gets a held robot out of a tight spot, or None.

@@ -525,11 +525,15 @@ class SafetyLayer:
                              remembered)
 
 
-def clearance_at(cspace: ConfigurationSpace, x: float, y: float) -> float:
+def clearance_at(cspace: ConfigurationSpace, x: float, y: float, unsure: bool = False) -> float:
     """Distance (m) from the point to the nearest occupied cell's face: the clearance
     field (cell centre to occupied centre) interpolated bilinearly at the point, less
     half a cell, since an occupied cell is taken to fill itself. inf off the map
-    (nothing known there) and on a map without obstacles."""
+    (nothing known there) and on a map without obstacles. ``unsure``: to the nearest
+    cell above the free threshold instead (``unsure_clearance_m``; inf without it)."""
+    c = cspace.unsure_clearance_m if unsure else cspace.clearance_m
+    if c is None:
+        return math.inf
     geo = cspace.geometry
     h, w = cspace.shape
     fx = (x - geo.origin_x) / geo.resolution - 0.5
@@ -541,7 +545,6 @@ def clearance_at(cspace: ConfigurationSpace, x: float, y: float) -> float:
     x1, y1 = min(x0 + 1, w - 1), min(y0 + 1, h - 1)
     tx = min(max(fx - x0, 0.0), 1.0)
     ty = min(max(fy - y0, 0.0), 1.0)
-    c = cspace.clearance_m
     corners = (c[y0, x0], c[y0, x1], c[y1, x0], c[y1, x1])
     if not all(math.isfinite(v) for v in corners):
         return math.inf
@@ -555,13 +558,14 @@ APPROACH_TOLERANCE_M = 0.005
 
 def time_to_collision(pose, v: float, omega: float, cspace: ConfigurationSpace,
                       horizon_s: float = 1.0, rate_hz: float = 20.0,
-                      margin_m: float = 0.02) -> float:
+                      margin_m: float = 0.02, unsure: bool = False) -> float:
     """First time (s) within the horizon at which the robot's disc, moved by eqs
     3.15-3.17 at constant (v, omega), comes within ``margin_m`` of an obstacle of the map
     while getting closer to it than it is now; inf if none. Being closer than the
     margin already is not a collision as long as the motion leads away or runs along
     the obstacle (closer by less than ``APPROACH_TOLERANCE_M``: the interpolated
-    clearance wobbles by millimetres along a wall of cells)."""
+    clearance wobbles by millimetres along a wall of cells). ``unsure``: any cell above
+    the free threshold counts as an obstacle (``clearance_at``)."""
     if not isinstance(cspace, ConfigurationSpace):
         raise PlanningConfigError(f'cspace must be a ConfigurationSpace, got {type(cspace).__name__}')
     for name, value in (('horizon_s', horizon_s), ('rate_hz', rate_hz)):
@@ -573,12 +577,12 @@ def time_to_collision(pose, v: float, omega: float, cspace: ConfigurationSpace,
     dt = 1.0 / rate_hz
     steps = max(1, round(horizon_s * rate_hz))
     limit = cspace.config.robot_radius_m + margin_m
-    now = clearance_at(cspace, x, y)
+    now = clearance_at(cspace, x, y, unsure)
     for k in range(1, steps + 1):
         theta += omega * dt                 # eq 3.17, then 3.15-3.16 with the new heading
         x += v * dt * math.cos(theta)
         y += v * dt * math.sin(theta)
-        c = clearance_at(cspace, x, y)
+        c = clearance_at(cspace, x, y, unsure)
         if c < min(limit, now - APPROACH_TOLERANCE_M):
             return k * dt
     return math.inf

@@ -234,6 +234,8 @@ pid_controller:
       steer_step_rad: 0.05        #   this near (0: off), searched in these steps,
       steer_speed_m_s: 0.08       #   crept along at this speed
       steer_turn_rate_rad_s: 0.6  #   after turning to it at this rate
+      caution_speed_m_s: 0.12     # at most this fast where the rim would come within
+      caution_margin_m: 0.08      #   this of a cell mapped above free (0: off)
     safety:                       # safety.SafetyConfig: sonar, cliff, silence
       robot_radius_m: 0.165
       stop_distance_m: 0.02       # seed: >= 1 cm before an object
