@@ -36,6 +36,7 @@ def cell_at(pose, r, phi):
     ('grazing_angle_rad', 0.0), ('grazing_angle_rad', 1.4), ('mirror_angle_rad', 1.6),
     ('grazing_free_weight', 1.5),
     ('grazing_free_weight', -0.1), ('grazing_window_m', 0.0), ('grazing_window_m', math.nan),
+    ('grazing_min_mass', -0.1), ('grazing_min_mass', math.inf),
 ])
 def test_config_rejects_bad_values_naming_them(field, value):
     with pytest.raises(MappingError, match=field.split('_')[0]):
@@ -315,6 +316,29 @@ def test_a_believed_wall_facing_the_sonar_clears_as_before():
     on, off = (_increments(c, cells, pose, z, prob) for c in (ON, OFF))
     assert np.any(wall & (off < 0.0))
     assert np.array_equal(on, off)
+
+
+def test_a_stray_pair_of_weakly_believed_cells_is_no_wall_and_clears_as_before():
+    """Two cells 15 cm apart, at 0.67 and 0.55, lie on a line, but hold less belief
+    than a wall's stretch (grazing_min_mass): the long echo of a cone looking through
+    a passage past them clears them. In a bench-motion run (motion_passages seed 0,
+    8fffce4) such a pair in the passage's exit, kept by the grazing rule, held the
+    robot in its mouth for 70 s. A line of seven cells at 0.7 is a wall's stretch and
+    keeps its belief, its end cells too (four of its cells within the window)."""
+    cells = _window(0.0, 3.0, -0.5, 0.5)
+    pose, z = (0.0, 0.3, math.radians(-8.0)), 2.6
+    row = np.abs(cells[..., 1] - 0.3) < 0.03
+    pair = row & ((np.abs(cells[..., 0] - 1.0) < 0.03) | (np.abs(cells[..., 0] - 1.15) < 0.03))
+    prob = np.where(pair & (cells[..., 0] < 1.1), 0.67, np.where(pair, 0.55, 0.5))
+    no_mass = SonarModelConfig(shadow_prob=0.0, grazing_min_mass=0.0)
+    on, off, plain = (_increments(c, cells, pose, z, prob) for c in (ON, OFF, no_mass))
+    assert np.all(off[pair] < 0.0)                               # the cone covers both
+    assert np.array_equal(on, off)
+    assert np.all(plain[pair] > off[pair])                       # without the mass: kept
+    wall = row & (np.abs(cells[..., 0] - 1.0) < 0.16)
+    prob = np.where(wall, 0.7, 0.5)
+    on, off = (_increments(c, cells, pose, z, prob) for c in (ON, OFF))
+    assert np.all(on[wall & (off < 0.0)] > off[wall & (off < 0.0)])
 
 
 def test_a_believed_pillar_is_no_line_and_clears_as_before():

@@ -113,6 +113,8 @@ class SonarModelConfig:
     #                                  occupied and lined up as a wall (1: off) ...
     mirror_angle_rad: float = 1.30   # ... and dropped beyond this (74.5 deg: a mirror)
     grazing_window_m: float = 0.15   # radius of the neighbourhood a wall's line is read from
+    grazing_min_mass: float = 0.5    # ... which must hold at least this sum of p - 0.5 (a
+    #                                  wall's stretch, not a stray cell or two)
 
     def __post_init__(self):
         for name in ('fov_rad', 'max_range_m', 'd1_m', 'd2_m', 'd3_m', 'angle_sigma_rad'):
@@ -158,6 +160,10 @@ class SonarModelConfig:
         if not (math.isfinite(self.grazing_window_m) and self.grazing_window_m > 0.0):
             raise MappingError(f'grazing_window_m must be finite and > 0, got '
                                f'{self.grazing_window_m}')
+        if not (isinstance(self.grazing_min_mass, (int, float)) and self.grazing_min_mass >= 0.0
+                and math.isfinite(self.grazing_min_mass)):
+            raise MappingError(f'grazing_min_mass must be finite and >= 0, got '
+                               f'{self.grazing_min_mass!r}')
         if not isinstance(self.consensus, bool):
             raise MappingError(f'consensus must be a bool, got {self.consensus!r}')
 
@@ -323,6 +329,8 @@ class SonarInverseModel:
         spread = np.hypot(mxx - myy, 2.0 * mxy)
         total = mxx + myy
         lined_up = spread >= _LINE_MIN * np.maximum(total, 1e-12)
+        if c.grazing_min_mass > 0.0:
+            lined_up &= patches.sum(axis=(1, 2)) >= c.grazing_min_mass
         along = 0.5 * np.arctan2(2.0 * mxy, mxx - myy)      # the line's direction
         rows, cols = np.nonzero(walls)
         ray = np.arctan2(centres[rows, cols, 1] - y, centres[rows, cols, 0] - x)

@@ -115,6 +115,7 @@ occupancy_grid:
       grazing_free_weight: 0.1    # ... free evidence on a believed wall scaled so (1: off)
       mirror_angle_rad: 1.30      # ... and none beyond 74.5 deg (a mirror)
       grazing_window_m: 0.15      # neighbourhood a wall's line is read from
+      grazing_min_mass: 0.5       # ... holding at least this sum of p - 0.5 (no stray pair)
     mapper:
       drop_threshold_m: 0.06      # cliff reading beyond this (floor at 0.03) is a drop
       cliff_confirm_readings: 2
