@@ -12,7 +12,8 @@
    pose interpolated at its stamp (as the node does, ``PoseSync``), for every model in
    ``MODELS``: 'raw' is eqs 3.47-3.51 as the seed writes
    them (no consensus, a missing echo clears out to max range), 'no_grazing' the
-   defaults without the grazing-wall rule, 'improved' the defaults. 'improved_gt_pose' is the improved model on ground-truth poses
+   defaults without the grazing-wall rule, 'grazing_no_mass' the defaults with any
+   line of cells counted as a wall, 'improved' the defaults. 'improved_gt_pose' is the improved model on ground-truth poses
    (interpolated at each reading's stamp), to see how much of the error is the pose's.
    Each map is scored against the world with ``map_metrics`` (2 cm raster): IoU of
    free and occupied, free IoU, mapped vs true free area. The live occupancy_grid
@@ -76,6 +77,7 @@ MODELS = {
     'raw': SonarModelConfig(consensus=False, shadow_prob=0.0, no_echo_weight=1.0,
                             no_echo_range_m=4.0, grazing_free_weight=1.0),
     'no_grazing': SonarModelConfig(grazing_free_weight=1.0),    # the defaults before 2026-12
+    'grazing_no_mass': SonarModelConfig(grazing_min_mass=0.0),  # ... until 3da7ccd
     'improved': SonarModelConfig(),
 }
 GT_MODEL = 'improved'                    # the model also replayed on ground-truth poses

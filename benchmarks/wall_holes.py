@@ -1,12 +1,13 @@
 """How much of motion_passages' inner wall the mapper holds free, with and without the
 sonar model's grazing-wall rule, on recorded runs.
 
-    .venv/bin/python benchmarks/wall_holes.py RUN_FOLDER [...]
+    .venv/bin/python benchmarks/wall_holes.py RUN_FOLDER [...] [--set LABEL NAME=VALUE,...]
 
 RUN_FOLDERs are bench-motion's motion_passages runs (bag/, ground_truth.csv). Each
 run's readings are replayed through the mapper at the UKF's poses (``mapping.replay``,
-as the occupancy_grid node fuses them) twice: with the defaults and with
-``grazing_free_weight=1`` (the rule off). Every 5 s of sim time from 10 s on, the cells
+as the occupancy_grid node fuses them) with the defaults, with
+``grazing_free_weight=1`` (the rule off), and with each ``--set``'s SonarModelConfig
+fields changed. Every 5 s of sim time from 10 s on, the cells
 under points of the inner wall (x = 2.975 and 3.025, every 5 cm of y outside the
 passage and 3 cm clear of its jambs) are read: a cell the map holds free (log-odds below
 -0.4, p < 0.4) is a hole the planner may route through. So are the cells of the
@@ -27,10 +28,11 @@ from pathlib import Path
 import numpy as np
 from lockstep_runs import read_ground_truth
 from mapping import read_events, replay
+from plan_at import field_value
 from robovac_mapping.inverse_sonar_model import SonarModelConfig
 from robovac_sim.evaluation import to_frame
 
-SETTINGS = {'grazing rule': SonarModelConfig(),
+SETTINGS = {'defaults': SonarModelConfig(),
             'rule off': SonarModelConfig(grazing_free_weight=1.0)}
 FREE_BELOW = -0.4               # log-odds: p < 0.4
 PERIOD_S, FIRST_S = 5.0, 10.0
@@ -68,17 +70,36 @@ def free_counts(folder: Path, config: SonarModelConfig) -> tuple[float, float, i
     return totals['wall'] / n, totals['passage'] / n, state['snapshots']
 
 
+def parse(argv) -> tuple[list[Path], dict]:
+    """Run folders and the settings: SETTINGS plus each ``--set LABEL NAME=VALUE,...``."""
+    folders, settings, args = [], dict(SETTINGS), list(argv)
+    while args:
+        item = args.pop(0)
+        if item != '--set':
+            folders.append(Path(item))
+            continue
+        if len(args) < 2:
+            raise SystemExit('--set takes a label and NAME=VALUE,...')
+        label, changes = args.pop(0), args.pop(0)
+        fields = {}
+        for change in filter(None, changes.split(',')):
+            name, _, text = change.partition('=')
+            fields[name] = field_value(SonarModelConfig(), name, text)
+        settings[label] = SonarModelConfig(**fields)
+    return folders, settings
+
+
 def main(argv) -> int:
-    folders = [Path(a) for a in argv]
+    folders, settings = parse(argv)
     if not folders:
         print(__doc__, file=sys.stderr)
         return 2
-    sums = {label: np.zeros(3) for label in SETTINGS}
+    sums = {label: np.zeros(3) for label in settings}
     print(f'{"run":44} ' + ' | '.join(f'{label + ": wall, passage free":>34}'
-                                      for label in SETTINGS))
+                                      for label in settings))
     for folder in folders:
         cols = []
-        for label, config in SETTINGS.items():
+        for label, config in settings.items():
             wall, passage, n = free_counts(folder, config)
             sums[label] += (wall * n, passage * n, n)
             cols.append(f'{wall:8.1f} {passage:8.1f}')

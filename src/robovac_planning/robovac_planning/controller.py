@@ -867,7 +867,8 @@ class MotionController:
         the plan passed the leg by 4.7 cm at 0.28 m/s; the right sonar's first echo
         came with 3 cm left, its next reading was an outlier from 1.6 m, and the rim
         touched. At 0.12 m/s the robot covers 1.2 cm in the ~0.1 s the safety layer
-        needs to react, and brakes within 0.5 cm."""
+        needs to react, and rolls 0.25 cm once stopped (0.86 cm from 0.3 m/s, the drive
+        model of test_motor_control)."""
         p = self.config.predict
         if p.caution_margin_m <= 0.0 or v <= p.caution_speed_m_s:
             return False
