@@ -77,7 +77,7 @@ MODELS = {
     'raw': SonarModelConfig(consensus=False, shadow_prob=0.0, no_echo_weight=1.0,
                             no_echo_range_m=4.0, grazing_free_weight=1.0),
     'no_grazing': SonarModelConfig(grazing_free_weight=1.0),    # the defaults before 2026-12
-    'grazing_no_mass': SonarModelConfig(grazing_min_mass=0.0),  # ... until 3da7ccd
+    'grazing_no_mass': SonarModelConfig(grazing_min_mass=0.0),  # ... before dbc0b30
     'improved': SonarModelConfig(),
 }
 GT_MODEL = 'improved'                    # the model also replayed on ground-truth poses
