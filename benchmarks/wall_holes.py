@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 from lockstep_runs import read_ground_truth
 from mapping import read_events, replay
-from plan_at import field_value
+from passage_plans import mapping_configs
 from robovac_mapping.inverse_sonar_model import SonarModelConfig
 from robovac_sim.evaluation import to_frame
 
@@ -81,11 +81,8 @@ def parse(argv) -> tuple[list[Path], dict]:
         if len(args) < 2:
             raise SystemExit('--set takes a label and NAME=VALUE,...')
         label, changes = args.pop(0), args.pop(0)
-        fields = {}
-        for change in filter(None, changes.split(',')):
-            name, _, text = change.partition('=')
-            fields[name] = field_value(SonarModelConfig(), name, text)
-        settings[label] = SonarModelConfig(**fields)
+        _, settings[label] = mapping_configs(
+            [f'sonar.{change}' for change in changes.split(',') if change])
     return folders, settings
 
 

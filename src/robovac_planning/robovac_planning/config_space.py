@@ -39,6 +39,7 @@ default was chosen.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -151,10 +152,9 @@ class ConfigurationSpace:
     robot's centre may not go. clearance_m: distance from each cell centre to the
     nearest occupied cell centre (inf on a map without obstacles), for the predictive
     collision check. best_clearance_m: the largest clearance among the cell's quarter
-    points, which decides passability (>= R) and the soft cost. unsure_clearance_m:
-    the same as clearance_m to the nearest cell the map holds neither free nor unknown
-    (above free_threshold: occupied, or echoed but not yet confirmed), for the
-    controller's caution speed; None where not computed.
+    points, which decides passability (>= R) and the soft cost. unsure: the cells the
+    map holds neither free nor unknown (above free_threshold: occupied, or echoed but
+    not yet confirmed); None where not given.
     """
 
     cost: np.ndarray
@@ -162,7 +162,17 @@ class ConfigurationSpace:
     best_clearance_m: np.ndarray
     geometry: GridGeometry
     config: CSpaceConfig
-    unsure_clearance_m: np.ndarray | None = None
+    unsure: np.ndarray | None = None
+
+    @functools.cached_property
+    def unsure_clearance_m(self) -> np.ndarray | None:
+        """As clearance_m, to the nearest ``unsure`` cell (the controller's caution
+        speed): computed on first use, so the planner, which never asks, pays nothing."""
+        if self.unsure is None:
+            return None
+        if not self.unsure.any():
+            return np.full(self.unsure.shape, np.inf)
+        return ndimage.distance_transform_edt(~self.unsure, sampling=self.geometry.resolution)
 
     @property
     def passable(self) -> np.ndarray:
@@ -224,10 +234,8 @@ def inflate(occupancy, geometry: GridGeometry = GridGeometry(),
     # the small tolerance keeps a distance of exactly R (whole cells) out of the sqrt's
     # rounding noise
     cost[best < radius - 1e-9] = IMPASSABLE
-    unsure = occ > config.free_threshold
-    unsure_clearance = ndimage.distance_transform_edt(~unsure, sampling=res) \
-        if unsure.any() else np.full(occ.shape, np.inf)
-    return ConfigurationSpace(cost, clearance, best, geometry, config, unsure_clearance)
+    return ConfigurationSpace(cost, clearance, best, geometry, config,
+                              occ > config.free_threshold)
 
 
 def crossing_clearance(best_clearance) -> float:
