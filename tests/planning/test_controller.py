@@ -1107,6 +1107,29 @@ def test_on_its_way_to_a_crossing_it_passes_what_the_plan_passes_then_stops_shor
     assert loop.ctrl.collisions == 0
 
 
+def test_a_crossing_a_new_map_opens_to_a_body_fit_is_crossed_as_a_passage():
+    """A plan across a wall the map holds closed (a probe) stops the comfort margin
+    short, and looks. The next map opens the crossing to a passage 0.35 m wide (1 cm of
+    rim a side: the body fits, the planner's configuration space still closes it), and
+    the robot goes through on the plan's own margin there. Measured on the first map
+    alone, the crossing kept the 5 cm comfort margin and the robot stood in the mouth
+    until BLOCKED (bench-motion motion_passages seed 0, dbc0b30)."""
+    wall = (1.0, 1.1, -1.0, 1.0)
+    blocks = [(1.0, 1.1, 0.175, 1.0), (1.0, 1.1, -1.0, -0.175)]
+    loop = Loop(plant=Plant(noise=0.0))
+    loop.ctrl.set_map(blocks_map(wall))
+    loop.ctrl.set_path([(0.0, 0.0), (2.0, 0.0)])
+    loop.run(30.0, until=lambda o: 'look' in o.reasons)
+    assert 1.0 - (loop.plant.x + RADIUS) > PredictConfig().comfort_margin_m
+    while 'look' in loop.tick().reasons:
+        pass
+    loop.ctrl.set_map(blocks_map(*blocks))          # the look opened one more cell
+    closest = closest_pass(loop, blocks, 40.0)
+    assert loop.ctrl.mode == REACHED, loop.out.status
+    assert closest > 0.008, closest
+    assert loop.ctrl.collisions == 0
+
+
 @pytest.mark.parametrize('floor', [0.005, 0.02])
 def test_through_a_passage_the_map_leaves_a_centimetre_it_follows_the_plan(floor):
     """A passage 0.35 m wide in the map (1 cm of rim either side, as the planner's

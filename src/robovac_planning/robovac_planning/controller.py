@@ -509,6 +509,7 @@ class MotionController:
         self._path_points: list = []        # the followed plan, densified to ~one cell
         self._path_xy = np.zeros((0, 2))
         self._path_clearance: np.ndarray | None = None   # ... its clearance on the map it met
+        self._crossing_point = np.zeros(0, dtype=bool)   # ... where the body did not fit then
         self.mode = IDLE
         self.goal: tuple | None = None
         self.goal_collisions = 0
@@ -590,6 +591,23 @@ class MotionController:
             raise PlanningConfigError(f'cspace must be a ConfigurationSpace, got '
                                       f'{type(cspace).__name__}')
         self.cspace = cspace
+        self._remeasure_crossings()
+
+    def _remeasure_crossings(self) -> None:
+        """The plan's crossings (its points where the body did not fit, _margin_at) are
+        measured again on each new map; the rest of the plan keeps the clearance of the
+        first map it met. A map that opens a crossing to a body fit makes it a passage,
+        with the plan's own margin there. In a bench-motion run (motion_passages seed
+        0, dbc0b30) a probe crossed a passage mapped 6 cells wide; looking from the
+        mouth cleared one more cell, the body fitted with 6 mm of rim a side, but the
+        crossing kept the 5 cm comfort margin measured on the first map and held the
+        robot until a probe mark closed the passage (no_path)."""
+        if self._path_clearance is None or self.cspace is None:
+            return
+        crossing = np.flatnonzero(self._crossing_point)
+        for k in crossing:
+            x, y = self._path_xy[k]
+            self._path_clearance[k] = clearance_at(self.cspace, x, y)
 
     def external_command(self, v: float, omega: float, stamp_s: float) -> bool:
         """A /cmd_vel from outside, received at stamp_s (the node's clock). False (and
@@ -947,7 +965,8 @@ class MotionController:
         obstacles than that, the plan's own rim clearance there less 1 cm (down to
         passage_margin_m). The plan's clearance is taken on the first map the controller holds
         while following it, so a wall that thickens as the robot nears a passage does
-        not relax the margin further. A point of the plan where the body does not fit
+        not relax the margin further; only its crossings are measured again on each map
+        (``_remeasure_crossings``). A point of the plan where the body does not fit
         (a probe plan's crossing of believed-occupied cells, a wall mapped across the
         path) within crossing_comfort_m of the robot threads no passage and relaxes
         nothing: the robot stops comfort_margin_m in front of the cells, where it looks.
@@ -979,11 +998,12 @@ class MotionController:
         p = self.config.predict
         if p.comfort_margin_m <= p.margin_m or not self._path_points:
             return p.margin_m
+        radius = self.cspace.config.robot_radius_m
         if self._path_clearance is None:
             self._path_xy = np.asarray(self._path_points, dtype=float)
             self._path_clearance = np.array([clearance_at(self.cspace, x, y)
                                              for x, y in self._path_points])
-        radius = self.cspace.config.robot_radius_m
+            self._crossing_point = self._path_clearance < radius
         away = np.hypot(self._path_xy[:, 0] - pose[0], self._path_xy[:, 1] - pose[1])
         near = away <= p.narrow_lookahead_m
         clear = self._path_clearance[near]
