@@ -11,8 +11,11 @@ fields changed. Every 5 s of sim time from 10 s on, the cells
 under points of the inner wall (x = 2.975 and 3.025, every 5 cm of y outside the
 passage and 3 cm clear of its jambs) are read: a cell the map holds free (log-odds below
 -0.4, p < 0.4) is a hole the planner may route through. So are the cells of the
-passage itself (y 1.25-1.55), which should be free. Prints per run and in total the
-mean count per snapshot of each.
+passage itself (y 1.25-1.55), which should be free. At the passage's mouth, the cells
+under points 2 cm inside each jamb's end (wall: held free, the mapped passage is wider
+than the real one) and 2 cm inside the passage from each jamb (free: held occupied, the
+mapped passage is narrower, as the probes of bench-motion's mouth timeouts found it)
+are counted too. Prints per run and in total the mean count per snapshot of each.
 
 The points are true positions moved into the odom frame by the first ground-truth
 pose, so a map shifted by the estimate's drift shows some wall cells free in both
@@ -41,14 +44,17 @@ PASSAGE_Y = (1.20, 1.63)
 WALL = [(x, y) for x in WALL_XS for y in np.arange(0.05, 3.96, 0.05)
         if not PASSAGE_Y[0] - 0.03 < y < PASSAGE_Y[1] + 0.03]
 PASSAGE = [(x, y) for x in WALL_XS for y in np.arange(1.25, 1.56, 0.05)]
+JAMBS = [(x, y) for x in WALL_XS for y in (PASSAGE_Y[0] - 0.02, PASSAGE_Y[1] + 0.02)]
+MOUTH = [(x, y) for x in WALL_XS for y in (PASSAGE_Y[0] + 0.02, PASSAGE_Y[1] - 0.02)]
+KINDS = {'wall': WALL, 'passage': PASSAGE, 'jamb': JAMBS, 'mouth': MOUTH}
 
 
-def free_counts(folder: Path, config: SonarModelConfig) -> tuple[float, float, int]:
-    """Mean wall and passage cells held free per snapshot, and the snapshots."""
+def free_counts(folder: Path, config: SonarModelConfig) -> tuple[dict, int]:
+    """Mean cells of each of KINDS held free per snapshot, and the snapshots."""
     origin = tuple(read_ground_truth(folder)[0, 1:4])
     points = {name: np.array([to_frame(x, y, origin) for x, y in pts])
-              for name, pts in (('wall', WALL), ('passage', PASSAGE))}
-    totals = {'wall': 0, 'passage': 0}
+              for name, pts in KINDS.items()}
+    totals = dict.fromkeys(KINDS, 0)
     state = {'next': FIRST_S, 'snapshots': 0}
 
     def observe(kind, t, name, value, pose, mapper):
@@ -67,7 +73,7 @@ def free_counts(folder: Path, config: SonarModelConfig) -> tuple[float, float, i
 
     replay(read_events(folder / 'bag'), config, observe=observe)
     n = max(1, state['snapshots'])
-    return totals['wall'] / n, totals['passage'] / n, state['snapshots']
+    return {key: total / n for key, total in totals.items()}, state['snapshots']
 
 
 def parse(argv) -> tuple[list[Path], dict]:
@@ -91,22 +97,24 @@ def main(argv) -> int:
     if not folders:
         print(__doc__, file=sys.stderr)
         return 2
-    sums = {label: np.zeros(3) for label in settings}
-    print(f'{"run":44} ' + ' | '.join(f'{label + ": wall, passage free":>34}'
+    sums = {label: np.zeros(len(KINDS) + 1) for label in settings}
+    print(f'{"run":44} ' + ' | '.join(f'{label + ": " + ", ".join(KINDS) + " free":>42}'
                                       for label in settings))
     for folder in folders:
         cols = []
         for label, config in settings.items():
-            wall, passage, n = free_counts(folder, config)
-            sums[label] += (wall * n, passage * n, n)
-            cols.append(f'{wall:8.1f} {passage:8.1f}')
+            free, n = free_counts(folder, config)
+            sums[label] += [free[key] * n for key in KINDS] + [n]
+            cols.append(' '.join(f'{free[key]:8.1f}' for key in KINDS))
         name = (f'{folder.parents[4].name}/{folder.name}' if len(folder.parents) > 4
                 else str(folder))
-        print(f'{name:44} ' + ' | '.join(f'{c:>34}' for c in cols), flush=True)
-    for label, (wall, passage, n) in sums.items():
-        n = max(1.0, n)
-        print(f'{label}: {wall / n:.1f} wall cells and {passage / n:.1f} of the passage\'s '
-              f'{len(PASSAGE)} cells held free per snapshot, {int(n)} snapshots')
+        print(f'{name:44} ' + ' | '.join(f'{c:>42}' for c in cols), flush=True)
+    for label, sums_ in sums.items():
+        wall, passage, jamb, mouth, n = *sums_[:-1] / max(1.0, sums_[-1]), int(sums_[-1])
+        print(f'{label}: {wall:.1f} wall cells, {passage:.1f} of the passage\'s '
+              f'{len(PASSAGE)}, {jamb:.2f} of the jambs\' {len(JAMBS)} end cells and '
+              f'{mouth:.2f} of the mouth\'s {len(MOUTH)} edge cells held free per snapshot, '
+              f'{n} snapshots')
     return 0
 
 
