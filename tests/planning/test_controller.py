@@ -32,7 +32,7 @@ from robovac_planning.controller import (
     PredictConfig,
 )
 from jamb_sonar import side_sonar_ranges
-from robovac_planning.crossing import CrossingConfig
+from robovac_planning.crossing import CrossingConfig, first_throat
 from robovac_planning.path_smoothing import straight_through_throats
 from robovac_planning.safety import SafetyConfig
 
@@ -794,14 +794,16 @@ def jamb_rim(x, y):
     return min(math.hypot(dx, south), math.hypot(dx, north)) - RADIUS
 
 
-def cross_the_gap(crossing: CrossingConfig, drift=0.05, predict=PredictConfig()):
-    """The robot crosses the gap on the planner's straightened path while its estimate
-    is ``drift`` to the left (+y) of the truth; its side sonars see the jambs from the
-    true pose (jamb_sonar: ray cast, nearest echo inside the cone), the centre sonar
-    nothing. Returns the
-    true track (t, x, y, theta) and the controller."""
+def cross_the_gap(crossing: CrossingConfig, drift=0.05, predict=PredictConfig(),
+                  start=(0.9, 0.9, 0.6), sent_back=False):
+    """The robot crosses the gap on the planner's straightened path from ``start`` (the
+    estimate's pose) while its estimate is ``drift`` to the left (+y) of the truth; its
+    side sonars see the jambs from the true pose (jamb_sonar: ray cast, nearest echo
+    inside the cone), the centre sonar nothing. ``sent_back``: a line-up has sent the
+    robot back to measure this gap before. Returns the true track (t, x, y, theta) and
+    the controller."""
     occ, cs = gap_map()
-    path = straight_through_throats(np.array([[0.9, 0.9], [3.0, 2.1]]), cs.cost,
+    path = straight_through_throats(np.array([start[:2], [3.0, 2.1]]), cs.cost,
                                     occ >= OCCUPIED, cs.geometry,
                                     cs.config.inflation_radius_m, lead_m=(0.35, 0.2))
     # no echo memory: its points, spread across the middle of each cone, are not where
@@ -811,7 +813,7 @@ def cross_the_gap(crossing: CrossingConfig, drift=0.05, predict=PredictConfig())
         crossing=crossing, motion=MotionConfig(standstill_every_s=0.0),
         safety=SafetyConfig(echo_memory_s=0.0), predict=predict))
     ctrl.set_map(cs)
-    loop = Loop(ctrl=ctrl, plant=Plant(pose=(0.9, 0.9 - drift, 0.6)))
+    loop = Loop(ctrl=ctrl, plant=Plant(pose=(start[0], start[1] - drift, start[2])))
     sonars = ctrl.config.safety.sonars
     track = []
 
@@ -827,7 +829,10 @@ def cross_the_gap(crossing: CrossingConfig, drift=0.05, predict=PredictConfig())
             ctrl.update_cliff(name, FLOOR, loop.t)
 
     loop.feed_sensors = feed
-    loop.tick(pose=(0.9, 0.9, 0.6))
+    loop.tick(pose=start)
+    if sent_back:
+        ctrl.jambs.set_throat(first_throat(path, cs))
+        ctrl.jambs.sent_back = True
     ctrl.set_path(path)
     for _ in range(round(40.0 / DT)):
         p = loop.plant
@@ -867,6 +872,25 @@ def test_a_drifted_estimate_crosses_a_narrow_gap_in_its_middle_by_the_jambs():
                                 predict=PredictConfig(caution_margin_m=0.0))
     assert ctrl.approaches == 0
     assert min(jamb_rim(x, y) for _, x, y, _ in plain) < 0.0
+
+
+def test_from_the_mouth_with_the_jambs_unmeasured_it_goes_back_to_measure_them():
+    """A plan from the gap's mouth, 0.22 m before its middle (where a probe's look
+    leaves the robot), with the estimate 5 cm off: the robot goes back to the line-up
+    point, comes in measuring the jambs, and crosses within 1.5 cm of the true middle.
+    Sent back for this gap once already, it enters from where it stands, and the
+    drift takes the rim onto the jamb (bench-motion motion_passages seed 1, dbc0b30,
+    the estimate 9 cm off after a probe's look)."""
+    start = (1.78, 1.5, 0.0)
+    track, ctrl = cross_the_gap(CrossingConfig(), start=start)
+    assert ctrl.mode == REACHED and ctrl.jambs.fits > 0
+    assert track[:, 1].min() < 1.67                 # back at the line-up point, 1.65
+    inside = (track[:, 1] > 1.9) & (track[:, 1] < 2.1)
+    assert np.abs(track[inside, 2] - 1.5).max() < 0.015
+    assert min(jamb_rim(x, y) for _, x, y, _ in track) > 0.02
+    plain, ctrl = cross_the_gap(CrossingConfig(), start=start, sent_back=True)
+    assert ctrl.jambs.fits == 0 and plain[:, 1].min() > 1.7
+    assert min(jamb_rim(x, y) for _, x, y, _ in plain) < 0.005
 
 
 def test_held_in_front_of_a_closed_gap_it_looks_both_ways_then_carries_on():

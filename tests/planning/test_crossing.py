@@ -132,6 +132,41 @@ def test_a_robot_past_the_vertex_lines_up_just_ahead_of_itself():
     assert lined_up(np.vstack([[1.88, 1.46], path[2:]]), throat, (1.88, 1.46, 0.3)) is None
 
 
+def test_with_the_jambs_unmeasured_a_robot_past_the_vertex_goes_back_out_along_the_axis():
+    """The replans of the test above, the jambs not yet ranged (``measure``): the robot
+    goes back to approach_max_m (0.45 m) before the middle, on the axis, from beside
+    it and from on it facing along it alike, and comes in from there every
+    AXIS_STEP_M; too near the middle it still gets nothing."""
+    path, cs = straightened([[1.0, 0.9], [3.0, 2.1]])
+    throat = first_throat(path, cs)
+    for start, heading in (((1.74, 1.46), 0.3), ((1.74, 1.5), 0.01)):
+        new, i = line_up(np.vstack([start, path[2:]]), throat, (*start, heading),
+                         CrossingConfig(), LINE_UP_RAD, measure=True)
+        assert i == 1 and tuple(new[0]) == start
+        assert new[1:7] == pytest.approx(np.array([[1.55 + 0.1 * k, 1.5] for k in range(5)]
+                                                  + [[2.0, 1.5]]))
+    assert line_up(np.vstack([[1.88, 1.46], path[2:]]), throat, (1.88, 1.46, 0.3),
+                   CrossingConfig(), LINE_UP_RAD, measure=True) is None
+
+
+def test_the_jambs_need_measuring_until_ranged_or_the_robot_was_sent_back_once():
+    fix = JambFix(CrossingConfig(), LEFT, RIGHT, min_half_width_m=0.165)
+    assert not fix.needs_measuring                      # no throat
+    fix.set_throat(Throat((3.0, 1.5), (1.0, 0.0), 0.20, (0, 0)))
+    assert fix.needs_measuring
+    fix.sent_back = True
+    assert not fix.needs_measuring
+    fix.set_throat(Throat((3.01, 1.5), (1.0, 0.0), 0.20, (0, 0)))   # the same, replanned
+    assert not fix.needs_measuring
+    fix.set_throat(THROAT)                                          # another
+    assert fix.needs_measuring
+    for name, r, est in approach((1.45, 1.5), 0.0):
+        fix.add_range(name, r, 0.0, est)
+    assert not fix.needs_measuring                      # ranged on the way in
+    fix.set_throat(Throat((2.0, 1.5), (1.0, 0.0), 0.15, (0, 0)))    # narrower than the robot
+    assert not fix.needs_measuring                      # no fit there: nothing to measure
+
+
 def test_no_line_up_vertex_without_a_straight_approach():
     _, cs = straightened([[1.0, 0.9], [3.0, 2.1]])
     oblique = np.array([[1.0, 0.9], [3.0, 2.1]])      # as the string pulled it

@@ -1168,10 +1168,12 @@ class MotionController:
         self.jambs.set_throat(throat)
         if throat is None:
             return pts, ()
+        measure = self.jambs.needs_measuring
         lined = line_up(pts, throat, self._raw_pose, self.config.crossing,
-                        self.config.position.line_up_rad)
+                        self.config.position.line_up_rad, measure=measure)
         if lined is None:
             return pts, ()
+        self.jambs.sent_back |= measure
         self.approaches += 1
         new, index = lined
         return [tuple(map(float, p)) for p in new], (index,)

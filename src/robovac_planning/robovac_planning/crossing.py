@@ -141,7 +141,8 @@ def first_throat(points, cspace) -> Throat | None:
     return throats[0] if throats else None
 
 
-def line_up(points, throat: Throat, pose, config: CrossingConfig, line_up_rad: float):
+def line_up(points, throat: Throat, pose, config: CrossingConfig, line_up_rad: float,
+            measure: bool = False):
     """(points, index): the path with the waypoint to stop and line up on before the
     throat it threads, and that waypoint's index (the position controller's precise
     waypoint); None where there is nothing to line up on.
@@ -167,7 +168,15 @@ def line_up(points, throat: Throat, pose, config: CrossingConfig, line_up_rad: f
     a path along the wall lies as far out as the line-up point. From the line-up
     point to the middle the path has a waypoint every AXIS_STEP_M on the axis. None
     also when the robot is closer than approach_min_m, or on the axis and facing
-    along it already."""
+    along it already.
+
+    ``measure``: the jambs are not yet measured (``JambFix.needs_measuring``), so a
+    robot past the line-up point goes back along the axis to approach_max_m before the
+    middle whatever its place (and wherever the path's run starts), and the side
+    sonars range the jambs on the way in. A robot held in a passage's
+    mouth by a probe stands 0.2 m before the middle; when the map opened the way it
+    entered from there with no range taken, and in a bench-motion run (motion_passages
+    seed 1, dbc0b30) the estimate, 9 cm off by then, took the rim onto the north jamb."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     if len(pts) < 2 or pose is None:
         return None
@@ -191,6 +200,9 @@ def line_up(points, throat: Throat, pose, config: CrossingConfig, line_up_rad: f
         # before it, or not at the mouth: along the path to the run's start, or to a
         # point of the run
         keep = list(pts[:a]) + ([pts[a]] if along[a] < target - 1e-9 else [])
+    elif measure:                           # past it, nothing measured: back out
+        target = -config.approach_max_m
+        keep = [pts[0]]
     else:                                   # past it
         if abs(r_across) <= tol and abs(psi) <= line_up_rad:
             return None                     # lined up already
@@ -417,6 +429,7 @@ class JambFix:
         self._fix = None
         self._last_fit = None           # the last fit's shift, taken or not
         self.fits = 0                   # fits that located the jambs, for diagnostics
+        self.sent_back = False          # a line-up sent the robot back to measure it
 
     def set_throat(self, throat: Throat | None) -> None:
         """The throat the plan threads next (None: none). The same throat again (a
@@ -426,9 +439,18 @@ class JambFix:
             math.dist(old.centre, throat.centre) < 0.05 and \
             float(np.dot(old.axis, throat.axis)) > math.cos(0.2)
         self.throat = throat
+        if not same:
+            self.sent_back = False
         if not same or not self._measurable():
             self._readings.clear()
             self._fix = self._last_fit = None
+
+    @property
+    def needs_measuring(self) -> bool:
+        """A throat wide enough on the map to fit its jambs, no range of them taken,
+        and no line-up has sent the robot back for them yet (once per throat: where the
+        sonars see no jamb, going back again would not help)."""
+        return self._measurable() and not self._readings and not self.sent_back
 
     def _measurable(self) -> bool:
         """Is the throat at least as wide on the map as the robot? Where the map has
