@@ -1108,6 +1108,22 @@ def test_a_gap_mapped_narrow_at_its_jambs_gets_one_jamb_mark_not_two():
     assert 'no second mark there' in u.message
 
 
+def test_the_jamb_a_gap_s_width_from_the_first_mark_is_beside_it(monkeypatch):
+    """The other jamb of a gap counts as beside the first mark up to the widest gap
+    find_throats calls a throat (0.45 m), on cell centres as they come out in floats:
+    in a bench-motion run (motion_passages seed 0, dbc0b30) the two jambs' cells,
+    nine 5 cm cells apart, were 0.45000000000000007 m apart, the second got a mark,
+    and the two closed the passage for the goal (no_path)."""
+    p, u = ready(walled(), pose=(1.6, 1.85, 0.0), goal=(3.5, 1.85))
+    assert u.status.endswith('probe=1')
+    first, other = GEO.cell_to_world(41, 39), GEO.cell_to_world(32, 39)   # y 2.075, 1.625
+    p._probe_marks.append(first)
+    monkeypatch.setattr(p, '_probe_target', lambda now: (other, False))
+    assert math.dist(first, other) > 0.45
+    assert 'no second mark there' in p._mark_probe(0.0)
+    assert p.probe_marks == [first]
+
+
 def test_a_gap_reopened_beside_a_probe_mark_stays_open_to_the_next_probe():
     occ = walled()
     p, u = ready(occ, pose=(0.5, 1.5, 0.0), goal=(3.5, 1.5),

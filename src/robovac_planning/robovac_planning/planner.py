@@ -1039,7 +1039,9 @@ class GoalPlanner:
             # ahead sat in the passage's middle and closed it for the goal (timeout)
             return (f'the robot stopped {reach:.2f} m before the probe\'s believed-occupied '
                     f'cells, farther than probe_mark_reach_m: no probe mark')
-        pair = self._gap_width_m()
+        # marks sit on cell centres: the two jambs of bench-motion's passage, nine cells
+        # apart, came out 0.45000000000000007 m against a pair of 0.45 (dbc0b30)
+        pair = self._gap_width_m() + 1e-6
         if not on_line and any(math.dist(point, m) <= pair for m in self._probe_marks):
             # the line through a gap is open and a jamb holds the robot, beside a mark
             # made at this gap before: the map narrowed the gap at its edges, which the
