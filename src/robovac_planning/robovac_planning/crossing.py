@@ -429,7 +429,8 @@ class JambFix:
         self._fix = None
         self._last_fit = None           # the last fit's shift, taken or not
         self.fits = 0                   # fits that located the jambs, for diagnostics
-        self.sent_back = False          # a line-up sent the robot back to measure it
+        self.sent_back = False          # a line-up has sent the robot to range the jambs
+        #                                 (back out, or on its way in from before it)
 
     def set_throat(self, throat: Throat | None) -> None:
         """The throat the plan threads next (None: none). The same throat again (a
@@ -448,7 +449,7 @@ class JambFix:
     @property
     def needs_measuring(self) -> bool:
         """A throat wide enough on the map to fit its jambs, no range of them taken,
-        and no line-up has sent the robot back for them yet (once per throat: where the
+        and no line-up has sent the robot to range them yet (once per throat: where the
         sonars see no jamb, going back again would not help)."""
         return self._measurable() and not self._readings and not self.sent_back
 
